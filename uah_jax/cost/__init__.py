@@ -1,0 +1,16 @@
+"""Path encoding and the path cost (paper sec. 3.3, eqs. 19–37)."""
+
+from uah_jax.cost.problem import G_ACCEL, Problem, decode, make_problem
+from uah_jax.cost.terms import (
+    CostTerms,
+    cost_terms,
+    path_cost,
+    path_points,
+    smooth_cost_terms,
+    smooth_path_cost,
+)
+
+__all__ = [
+    "G_ACCEL", "Problem", "decode", "make_problem", "CostTerms", "cost_terms", "path_cost",
+    "path_points", "smooth_cost_terms", "smooth_path_cost",
+]

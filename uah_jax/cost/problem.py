@@ -1,0 +1,181 @@
+"""The path-planning problem as a pytree, and the decoding of E into waypoints (eq. 1).
+
+A :class:`Problem` holds everything the cost needs as arrays (so optimisers receive it as
+*data* and a new forecast or a new start point reuses the compiled program) plus a few
+static, shape-setting options (``n_waypoints``, ``segment_samples``, ``kappa2``).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from uah_jax.scenario import CostParams, Scenario, UAHParams
+from uah_jax.terrain import Terrain
+from uah_jax.threats.field import static_field
+
+__all__ = ["Problem", "make_problem", "decode", "G_ACCEL"]
+
+#: Gravitational acceleration, m/s² (eq. 32).
+G_ACCEL = 9.81
+
+_DATA_FIELDS = (
+    "start", "target", "xs", "lower", "upper", "terrain", "field", "t0", "weights", "cv",
+    "kappa1", "inv_rcs", "lambdas", "h_safe", "h_con", "speed_kmh", "turn_coef",
+    "max_turn_rad", "tan_pitch", "d_min",
+)
+_META_FIELDS = ("n_waypoints", "segment_samples", "kappa2")
+
+
+@dataclasses.dataclass(frozen=True)
+class Problem:
+    """Everything :func:`~uah_jax.path_cost` needs (a pytree; three static fields).
+
+    Attributes:
+        start, target: ``[3]`` S and T (km, km, m). ``start`` may be a replanning point.
+        xs: ``[n]`` x (km) of the planes P_1..P_n (eq. 1).
+        lower, upper: ``[2n]`` box of E = [y_1..y_n, z_1..z_n] (eq. 20).
+        terrain: the :class:`~uah_jax.Terrain`.
+        field: a threat field (see :mod:`uah_jax.threats.field`).
+        t0: time (h) at ``start``; waypoint arrival times count from it.
+        weights: ``[3]`` w1, w2, w3. cv: ``[3]`` cv per type (radar, missile, gun).
+        kappa1, inv_rcs: radar constants (eq. 25), ``inv_rcs = 1 / RCS``.
+        lambdas: ``[3]`` penalties for yaw, pitch and collision violations.
+        h_safe, h_con: m (eqs. 29, 37). speed_kmh: UAH speed, km/h.
+        turn_coef: ``g n_max / v^2`` in 1/km (so ``phi_max = turn_coef * L_km``, eq. 32).
+        max_turn_rad: cap on phi_max (pi when uncapped). tan_pitch: tan(max pitch).
+        d_min: lower clamp of threat distances, km.
+        n_waypoints: n (static). segment_samples: samples inside each segment (static;
+            0 = the paper, waypoints only). kappa2: radar exponent (static, so integer
+            exponents compile to multiplications).
+    """
+
+    start: Any
+    target: Any
+    xs: Any
+    lower: Any
+    upper: Any
+    terrain: Terrain
+    field: Any
+    t0: Any
+    weights: Any
+    cv: Any
+    kappa1: Any
+    inv_rcs: Any
+    lambdas: Any
+    h_safe: Any
+    h_con: Any
+    speed_kmh: Any
+    turn_coef: Any
+    max_turn_rad: Any
+    tan_pitch: Any
+    d_min: Any
+    n_waypoints: int = 20
+    segment_samples: int = 4
+    kappa2: float = 1.0
+
+    def replace(self, **changes) -> Problem:
+        """A copy with some fields changed (e.g. ``start=``, ``t0=``, ``field=``)."""
+        return dataclasses.replace(self, **changes)
+
+
+jax.tree_util.register_dataclass(Problem, data_fields=list(_DATA_FIELDS),
+                                 meta_fields=list(_META_FIELDS))
+
+_COST_NAMES = {f.name for f in dataclasses.fields(CostParams)}
+_UAH_NAMES = {f.name for f in dataclasses.fields(UAHParams)}
+
+
+def make_problem(scenario: Scenario, field=None, n_waypoints: int = 20, *,
+                 segment_samples: int = 4, t0: float = 0.0, start=None,
+                 **cost_options) -> Problem:
+    """Builds the :class:`Problem` of a scenario.
+
+    Args:
+        scenario: a :class:`~uah_jax.Scenario`.
+        field: a threat field; default :func:`~uah_jax.static_field` of the scenario.
+        n_waypoints: n, the number of free waypoints (E has 2n entries).
+        segment_samples: points sampled inside each of the n+1 segments for the threat
+            and collision terms, each weighted ``1/segment_samples`` (SPEC §5.5);
+            0 = the paper (waypoints only).
+        t0: time (h) at the start point.
+        start: ``(x, y, z)`` to plan from instead of the scenario's S (replanning). Its x
+            defines the first plane spacing, so it must differ from T's x.
+        **cost_options: overrides of any :class:`~uah_jax.scenario.CostParams` or
+            :class:`~uah_jax.scenario.UAHParams` field (e.g. ``w2=2.0``,
+            ``max_turn_deg=None``, ``h_safe=50``), validated like the scenario.
+
+    Raises:
+        ValueError: for a bad ``n_waypoints``, ``segment_samples`` or ``start``, or an
+            unknown or invalid cost option.
+    """
+    if isinstance(n_waypoints, bool) or not isinstance(n_waypoints, (int, np.integer)) \
+            or n_waypoints < 1:
+        raise ValueError(f"`n_waypoints` (={n_waypoints!r}) must be an integer >= 1")
+    if isinstance(segment_samples, bool) or not isinstance(segment_samples, (int, np.integer)) \
+            or segment_samples < 0:
+        raise ValueError(f"`segment_samples` (={segment_samples!r}) must be an integer >= 0")
+    unknown = sorted(set(cost_options) - _COST_NAMES - _UAH_NAMES)
+    if unknown:
+        raise ValueError(f"unknown cost option(s) {unknown}; known: "
+                         f"{sorted(_COST_NAMES | _UAH_NAMES | {'segment_samples', 't0', 'start'})}")
+    cost = dataclasses.replace(scenario.cost,
+                               **{k: v for k, v in cost_options.items() if k in _COST_NAMES})
+    uah = dataclasses.replace(scenario.uah,
+                              **{k: v for k, v in cost_options.items() if k in _UAH_NAMES})
+    if not math.isfinite(t0):
+        raise ValueError(f"`t0` (={t0!r}) must be finite")
+
+    x0, x1, y0, y1, z0, z1 = scenario.bounds
+    s = np.asarray(scenario.start if start is None else start, np.float64)
+    if s.shape != (3,) or not np.all(np.isfinite(s)):
+        raise ValueError(f"`start` (={start!r}) must be three finite numbers (x km, y km, z m)")
+    if not (x0 <= s[0] <= x1 and y0 <= s[1] <= y1):
+        raise ValueError(f"`start` (={tuple(s.tolist())}) lies outside the map")
+    tgt = np.asarray(scenario.target, np.float64)
+    if s[0] == tgt[0]:
+        raise ValueError(f"`start` (={tuple(s.tolist())}) must differ from the target in x")
+    n = int(n_waypoints)
+    xs = s[0] + (tgt[0] - s[0]) * np.arange(1, n + 1) / (n + 1)
+    lower = np.concatenate([np.full(n, y0), np.full(n, z0)])
+    upper = np.concatenate([np.full(n, y1), np.full(n, z1)])
+
+    terrain = scenario.terrain_model()
+    if field is None:
+        field = static_field(scenario)
+    v_ms = uah.speed_kmh / 3.6
+    max_turn = math.pi if uah.max_turn_deg is None else math.radians(uah.max_turn_deg)
+    d_min = 0.5 * scenario.cell_km if cost.d_min_km is None else cost.d_min_km
+    f32 = lambda v: jnp.asarray(v, jnp.float32)  # noqa: E731
+    return Problem(
+        start=f32(s), target=f32(tgt), xs=f32(xs), lower=f32(lower), upper=f32(upper),
+        terrain=terrain, field=field, t0=f32(t0),
+        weights=f32([cost.w1, cost.w2, cost.w3]),
+        cv=f32([cost.cv_radar, cost.cv_missile, cost.cv_gun]),
+        kappa1=f32(cost.kappa1), inv_rcs=f32(1.0 / cost.rcs),
+        lambdas=f32([cost.lambda_yaw, cost.lambda_pitch, cost.lambda_collision]),
+        h_safe=f32(uah.h_safe), h_con=f32(uah.h_con), speed_kmh=f32(uah.speed_kmh),
+        turn_coef=f32(G_ACCEL * uah.n_max / v_ms**2 * 1000.0),
+        max_turn_rad=f32(max_turn), tan_pitch=f32(math.tan(math.radians(uah.max_pitch_deg))),
+        d_min=f32(d_min), n_waypoints=n, segment_samples=int(segment_samples),
+        kappa2=float(cost.kappa2),
+    )
+
+
+def decode(problem: Problem, E) -> jnp.ndarray:
+    """Waypoints ``[n+2, 3]`` (x km, y km, z m): S, p_1..p_n, T (eq. 1).
+
+    Raises:
+        ValueError: if ``E`` does not have shape ``[2n]``.
+    """
+    n = problem.n_waypoints
+    E = jnp.asarray(E)
+    if E.shape != (2 * n,):
+        raise ValueError(f"`E` must have shape ({2 * n},) for n_waypoints={n}, got {E.shape}")
+    mid = jnp.stack([problem.xs, E[:n], E[n:]], axis=-1)
+    return jnp.concatenate([problem.start[None], mid, problem.target[None]], axis=0)

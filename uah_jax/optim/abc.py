@@ -1,0 +1,172 @@
+"""Canonical artificial bee colony (Karaboga), the paper's baseline (eq. 40).
+
+Each iteration: every employed bee moves its source along ONE random dimension j,
+``v_ij = x_ij + phi (x_ij - x_kj)`` with a random neighbour ``k != i`` and
+``phi ~ U(-1, 1)`` (eq. 40), clipped to the box, kept if better (greedy); ``SN``
+onlookers pick sources by roulette on eq. 39's fitness (eq. 44) and make the same move;
+then ONE scout: the source with the most failed trials, if ``trials >= limit``, is
+re-initialised uniformly in the box (eq. 38) and evaluated.
+
+Evaluations: ``SN`` (initial colony) + ``2 SN`` per iteration + one per scout that fired
+(``Info.n_scouts``, 0 or 1 per iteration). The scout's candidate is computed every
+iteration (fixed shapes) but only counted, and only used, when it fires.
+
+References:
+    Karaboga, D. (2005), "An idea based on honey bee swarm for numerical optimization",
+    Tech. Rep. TR06, Erciyes University. Karaboga & Basturk (2007), J. Global Optim. 39.
+    Paper (this library): eqs. 38-40, 44.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Callable
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+
+from uah_jax.optim import colony
+from uah_jax.optim.colony import ColonyState, Info
+
+Array = jax.Array
+
+
+@dataclasses.dataclass(frozen=True)
+class ABCConfig:
+    """Static configuration of the canonical ABC.
+
+    Attributes:
+        colony_size: SN, number of food sources (= employed = onlooker bees). >= 2.
+        max_iter: iterations (scan length). ``None``: 200, or derived from
+            ``max_evals`` when that is given (the fewest iterations that can spend it).
+        limit: abandonment threshold on the trial counter (Table 4: 5).
+        max_evals: optional budget of objective evaluations (init included).
+    """
+
+    colony_size: int = 50
+    max_iter: int | None = None
+    limit: int = 5
+    max_evals: int | None = None
+
+    @property
+    def n_iter(self) -> int:
+        return n_iter_for(self.colony_size, self.max_iter, self.max_evals)
+
+
+def n_iter_for(colony_size: int, max_iter: int | None, max_evals: int | None) -> int:
+    """Scan length: ``max_iter``, else 200, else enough to spend ``max_evals``.
+
+    Every iteration costs at least ``2 SN`` evaluations, so
+    ``ceil((max_evals - SN) / (2 SN))`` iterations always exhaust the budget.
+    """
+    if max_iter is not None:
+        return max_iter
+    if max_evals is None:
+        return 200
+    return max(1, -(-(max_evals - colony_size) // (2 * colony_size)))
+
+
+def abc_move(x: Array, src: Array, k: Array, j: Array, phi: Array) -> Array:
+    """Eq. 40 on one dimension, for a batch of bees.
+
+    Args:
+        x: ``[SN, D]`` colony.
+        src: ``[N]`` source index of each bee.
+        k: ``[N]`` neighbour index (``k != src``).
+        j: ``[N]`` the dimension that moves.
+        phi: ``[N]`` draws in ``(-1, 1)``.
+
+    Returns:
+        ``[N, D]``: ``x[src]`` with coordinate ``j`` replaced by
+        ``x[src, j] + phi (x[src, j] - x[k, j])`` (not clipped).
+    """
+    xi = x[src]
+    n = src.shape[0]
+    rows = jnp.arange(n)
+    xij = xi[rows, j]
+    xkj = x[k, j]
+    return xi.at[rows, j].set(xij + phi * (xij - xkj))
+
+
+def _move_batch(key: Array, x: Array, src: Array) -> Array:
+    sn, d = x.shape
+    k_k, k_j, k_phi = jax.random.split(key, 3)
+    k = colony.other_index(k_k, src, sn)
+    j = jax.random.randint(k_j, src.shape, 0, d, dtype=jnp.int32)
+    phi = jax.random.uniform(k_phi, src.shape, x.dtype, -1.0, 1.0)
+    return abc_move(x, src, k, j, phi)
+
+
+def step(
+    state: ColonyState,
+    key: Array,
+    t: Array,
+    *,
+    objective: Callable,
+    lower: Array,
+    upper: Array,
+    data: Any,
+    config: ABCConfig,
+) -> tuple[ColonyState, Array]:
+    """One ABC iteration (employed, onlooker, scout); returns (state, n_scouts)."""
+    del t
+    sn = state.x.shape[0]
+    k_emp, k_onl, k_roul, k_sct = jax.random.split(key, 4)
+    order = jnp.arange(sn, dtype=jnp.int32)
+
+    # Employed bees: bee i works source i.
+    v = colony.clip(_move_batch(k_emp, state.x, order), lower, upper)
+    fv = colony.evaluate(objective, v, data)
+    state = colony.greedy(state, v, fv, colony.budget_mask(state.n_evals, order, config.max_evals))
+
+    # Onlooker bees: roulette on eq. 39 fitness (eq. 44), then the same move.
+    src = colony.roulette(jax.random.uniform(k_roul, (sn,), state.x.dtype), colony.fitness(state.f))
+    v = colony.clip(_move_batch(k_onl, state.x, src), lower, upper)
+    fv = colony.evaluate(objective, v, data)
+    allowed = colony.budget_mask(state.n_evals, order, config.max_evals)
+    state = colony.greedy_many(state, src, v, fv, allowed)
+    state = colony.update_best(state)
+
+    # One scout: the most-tried source, if it reached the limit (eq. 38).
+    s = jnp.argmax(state.trials)
+    new = colony.uniform_in_box(k_sct, (1, lower.shape[0]), lower, upper)
+    f_new = colony.evaluate(objective, new, data)
+    fire = (
+        (order == s)
+        & (state.trials[s] >= config.limit)
+        & colony.budget_mask(state.n_evals, jnp.zeros((), jnp.int32), config.max_evals)
+    )
+    state = colony.replace(state, jnp.broadcast_to(new, state.x.shape),
+                           jnp.broadcast_to(f_new, state.f.shape), fire)
+    state = colony.update_best(state)
+    return state, jnp.sum(fire, dtype=jnp.int32)
+
+
+def run(
+    key: Array,
+    objective: Callable,
+    lower: Array,
+    upper: Array,
+    data: Any = None,
+    config: ABCConfig = ABCConfig(),
+) -> tuple[ColonyState, Info]:
+    """Run the canonical ABC: one ``lax.scan`` over ``config.n_iter`` iterations.
+
+    Args:
+        key: typed PRNG key.
+        objective: ``[D] -> []`` (or ``([D], data) -> []``).
+        lower, upper: ``[D]`` box.
+        data: optional pytree passed to the objective.
+        config: :class:`ABCConfig`.
+
+    Returns:
+        Final :class:`ColonyState` and stacked :class:`Info` (``[n_iter]``).
+    """
+
+    def _step(state, k, t):
+        return step(state, k, t, objective=objective, lower=lower, upper=upper, data=data,
+                    config=config)
+
+    return colony.run_colony(_step, key, objective, lower, upper, data, config.colony_size,
+                             config.n_iter)

@@ -1,0 +1,272 @@
+"""The shared colony core of the bee-colony optimisers (paper sec. 4.1, 4.3).
+
+A colony of ``SN`` food sources lives in one :class:`ColonyState` of arrays. Everything
+here is a pure function of arrays, shared by :mod:`uah_jax.optim.abc` and
+:mod:`uah_jax.optim.cts_abc`: initialisation (eq. 38), fitness (eq. 39), greedy selection
+with trial counters, roulette (eq. 44), clipping to the box, best-so-far, evaluation
+counting with an optional evaluation budget, and the ``lax.scan`` driver.
+
+Conventions (documented in ``docs/model.md``):
+
+* Greedy selection compares **objective values** (``f_new < f_old``), not eq. 39's
+  fitness. Both orders agree in exact arithmetic (eq. 39 is strictly decreasing in the
+  objective), but ``1 / (1 + f)`` rounds to 1 for ``f`` below float epsilon, which would
+  freeze the search near a zero optimum. Eq. 39 is used where the paper uses it as a
+  number: roulette (eq. 44) and the scout's learning weights (eq. 47).
+* A NaN or infinite objective value becomes ``+inf`` (fitness 0): it is never selected.
+* Phases are synchronous: every bee of a phase proposes a move from the colony as it
+  stood at the start of the phase. When several onlookers pick one source, the best of
+  their candidates competes with the source; the source's trial counter is reset if it
+  improved and otherwise grows by the number of onlookers that tried it.
+* Budget: with ``max_evals`` the candidates of a phase are numbered in bee order; those
+  whose number would exceed the budget are neither counted nor accepted, so ``n_evals``
+  never exceeds ``max_evals`` and the colony freezes once it is spent.
+
+References:
+    Karaboga, D. (2005), "An idea based on honey bee swarm for numerical optimization".
+    Paper (this library): eqs. 38, 39, 44.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any, NamedTuple
+
+import jax
+import jax.numpy as jnp
+from jax import lax
+
+Array = jax.Array
+
+
+class ColonyState(NamedTuple):
+    """State of one colony.
+
+    Attributes:
+        x: ``[SN, D]`` food source positions.
+        f: ``[SN]`` objective values (``+inf`` for NaN/inf).
+        trials: ``[SN]`` int32 failed-improvement counters (eq. 45's Num).
+        best_x: ``[D]`` best position evaluated so far.
+        best_f: ``[]`` its objective value.
+        n_evals: ``[]`` int32 objective evaluations spent so far.
+    """
+
+    x: Array
+    f: Array
+    trials: Array
+    best_x: Array
+    best_f: Array
+    n_evals: Array
+
+
+class Info(NamedTuple):
+    """Per-iteration diagnostics, stacked by ``lax.scan`` (leading axis = iteration).
+
+    Attributes:
+        best_f: best-so-far objective value at the end of the iteration.
+        n_evals: cumulative evaluations at the end of the iteration (init included).
+        n_scouts: scouts fired (and evaluated) in the iteration.
+    """
+
+    best_f: Array
+    n_evals: Array
+    n_scouts: Array
+
+
+# ---------------------------------------------------------------------------- numerics
+
+
+def sanitize(f: Array) -> Array:
+    """Map NaN and +-inf objective values to ``+inf`` (never selected)."""
+    return jnp.where(jnp.isfinite(f), f, jnp.inf)
+
+
+def evaluate(objective: Callable, x: Array, data: Any) -> Array:
+    """Objective over a batch of positions ``x`` ``[N, D]`` → ``[N]`` (sanitised).
+
+    ``objective(x)`` when ``data`` is None, else ``objective(x, data)``.
+    """
+    if data is None:
+        f = jax.vmap(objective)(x)
+    else:
+        f = jax.vmap(objective, in_axes=(0, None))(x, data)
+    return sanitize(jnp.asarray(f, x.dtype))
+
+
+def fitness(f: Array) -> Array:
+    """Eq. 39: ``1 / (1 + f)`` for ``f >= 0`` else ``1 + |f|``; ``+inf`` → 0."""
+    pos = 1.0 / (1.0 + jnp.where(f >= 0, f, 0.0))
+    return jnp.where(f >= 0, pos, 1.0 + jnp.abs(f))
+
+
+def clip(x: Array, lower: Array, upper: Array) -> Array:
+    """Clip positions into the box (SPEC §2: after every move)."""
+    return jnp.clip(x, lower, upper)
+
+
+def uniform_in_box(key: Array, shape: tuple[int, ...], lower: Array, upper: Array) -> Array:
+    """Eq. 38: ``lower + rand(0, 1) * (upper - lower)``; ``shape`` ends with ``D``."""
+    u = jax.random.uniform(key, shape, dtype=lower.dtype)
+    return lower + u * (upper - lower)
+
+
+def roulette(u: Array, fit: Array) -> Array:
+    """Eq. 44 roulette: indices drawn with probability ``fit / sum(fit)``.
+
+    Args:
+        u: ``[N]`` uniform draws in ``[0, 1)`` (one per onlooker).
+        fit: ``[SN]`` non-negative fitness values (eq. 39).
+
+    Returns:
+        ``[N]`` int32 source indices. If every fitness is 0 the choice is uniform.
+    """
+    sn = fit.shape[0]
+    total = jnp.sum(fit)
+    p = jnp.where(total > 0, fit / jnp.where(total > 0, total, 1.0), 1.0 / sn)
+    cdf = jnp.cumsum(p)
+    r = u * cdf[-1]
+    idx = jnp.sum(cdf[None, :] <= r[:, None], axis=1)
+    return jnp.minimum(idx, sn - 1).astype(jnp.int32)
+
+
+def other_index(key: Array, exclude: Array, n: int) -> Array:
+    """Uniform index in ``0..n-1`` different from ``exclude`` (same shape as it)."""
+    k = jax.random.randint(key, exclude.shape, 0, n - 1, dtype=jnp.int32)
+    return k + (k >= exclude).astype(jnp.int32)
+
+
+# ------------------------------------------------------------------------------- budget
+
+
+def budget_mask(n_evals: Array, order: Array, max_evals: int | None) -> Array:
+    """True where candidate number ``order`` (0-based within the phase) is affordable."""
+    if max_evals is None:
+        return jnp.ones(order.shape, dtype=bool)
+    return n_evals + order < max_evals
+
+
+# ------------------------------------------------------------------------------ phases
+
+
+def greedy(state: ColonyState, v: Array, fv: Array, allowed: Array) -> ColonyState:
+    """One candidate per source (employed bees): keep the better, count failures.
+
+    Args:
+        state: colony.
+        v: ``[SN, D]`` candidates, ``v[i]`` for source ``i``.
+        fv: ``[SN]`` their objective values.
+        allowed: ``[SN]`` bool, False for candidates beyond the budget (ignored).
+    """
+    better = allowed & (fv < state.f)
+    return state._replace(
+        x=jnp.where(better[:, None], v, state.x),
+        f=jnp.where(better, fv, state.f),
+        trials=jnp.where(better, 0, state.trials + allowed.astype(jnp.int32)),
+        n_evals=state.n_evals + jnp.sum(allowed, dtype=jnp.int32),
+    )
+
+
+def greedy_many(
+    state: ColonyState, src: Array, v: Array, fv: Array, allowed: Array
+) -> ColonyState:
+    """Many candidates per source (onlooker bees).
+
+    Args:
+        state: colony.
+        src: ``[N]`` int source index of each candidate.
+        v: ``[N, D]`` candidates.
+        fv: ``[N]`` their objective values.
+        allowed: ``[N]`` bool, False for candidates beyond the budget (ignored).
+
+    For each source, its best candidate replaces it if strictly better (trials → 0);
+    otherwise the trials grow by the number of candidates that tried it.
+    """
+    sn = state.f.shape[0]
+    hit = (src[:, None] == jnp.arange(sn)[None, :]) & allowed[:, None]  # [N, SN]
+    cand = jnp.where(hit, fv[:, None], jnp.inf)
+    win = jnp.argmin(cand, axis=0)  # [SN]
+    f_win = jnp.min(cand, axis=0)
+    tries = jnp.sum(hit, axis=0, dtype=jnp.int32)
+    better = f_win < state.f
+    return state._replace(
+        x=jnp.where(better[:, None], v[win], state.x),
+        f=jnp.where(better, f_win, state.f),
+        trials=jnp.where(better, 0, state.trials + tries),
+        n_evals=state.n_evals + jnp.sum(allowed, dtype=jnp.int32),
+    )
+
+
+def replace(state: ColonyState, new: Array, f_new: Array, fire: Array) -> ColonyState:
+    """Scouts: unconditional replacement of the sources where ``fire`` (trials → 0)."""
+    return state._replace(
+        x=jnp.where(fire[:, None], new, state.x),
+        f=jnp.where(fire, f_new, state.f),
+        trials=jnp.where(fire, 0, state.trials),
+        n_evals=state.n_evals + jnp.sum(fire, dtype=jnp.int32),
+    )
+
+
+def update_best(state: ColonyState) -> ColonyState:
+    """Fold the colony's best source into the best-so-far."""
+    i = jnp.argmin(state.f)
+    better = state.f[i] < state.best_f
+    return state._replace(
+        best_x=jnp.where(better, state.x[i], state.best_x),
+        best_f=jnp.where(better, state.f[i], state.best_f),
+    )
+
+
+# ------------------------------------------------------------------------------ driver
+
+
+def init_state(
+    key: Array, objective: Callable, lower: Array, upper: Array, data: Any, colony_size: int
+) -> ColonyState:
+    """Eq. 38 initial colony, evaluated (``colony_size`` evaluations)."""
+    x = uniform_in_box(key, (colony_size, lower.shape[0]), lower, upper)
+    f = evaluate(objective, x, data)
+    i = jnp.argmin(f)
+    return ColonyState(
+        x=x,
+        f=f,
+        trials=jnp.zeros((colony_size,), jnp.int32),
+        best_x=x[i],
+        best_f=f[i],
+        n_evals=jnp.asarray(colony_size, jnp.int32),
+    )
+
+
+def run_colony(
+    step: Callable[[ColonyState, Array, Array], tuple[ColonyState, Array]],
+    key: Array,
+    objective: Callable,
+    lower: Array,
+    upper: Array,
+    data: Any,
+    colony_size: int,
+    n_iter: int,
+) -> tuple[ColonyState, Info]:
+    """Initialise a colony and run ``step`` ``n_iter`` times in one ``lax.scan``.
+
+    Args:
+        step: ``step(state, key, t) -> (state, n_scouts)`` for iteration ``t``
+            (0-based int32); it must fold new sources into the best-so-far itself.
+        key: typed PRNG key.
+        objective, lower, upper, data: the problem (see :func:`evaluate`).
+        colony_size: SN.
+        n_iter: scan length (static).
+
+    Returns:
+        Final state and the stacked :class:`Info` ``[n_iter]``.
+    """
+    k_init, k_loop = jax.random.split(key)
+    state = init_state(k_init, objective, lower, upper, data, colony_size)
+
+    def body(state, xs):
+        t, k = xs
+        state, n_scouts = step(state, k, t)
+        return state, Info(state.best_f, state.n_evals, n_scouts)
+
+    keys = jax.random.split(k_loop, n_iter)
+    ts = jnp.arange(n_iter, dtype=jnp.int32)
+    return lax.scan(body, state, (ts, keys))

@@ -1,0 +1,257 @@
+"""CTS-ABC: ABC with a collaborative thinking strategy (paper sec. 4, Algorithm 2).
+
+All D dimensions move. Employed phase (Algorithm 1): the colony's best source (the
+leader) searches by "innovative thinking" (eq. 41), every other source (a member) by
+"guided thinking" (eq. 43), with ``omega = t / T`` (eq. 42). Onlookers choose sources by
+roulette (eq. 44) and make the leader or member move of the chosen source. Scouts
+(eqs. 45-49): every source with ``trials >= limit`` draws ``m`` learning cases (other
+sources, without replacement), weights them by the z-scores of their fitness (eq. 47),
+forms the transition individual ``x_vir = sum_k zeta_k x_k`` (eq. 48) and restarts at
+``x_vir + phi (x_best' - x_vir)`` (eq. 49), ``x_best'`` being the best source other
+than itself. New sources are clipped to the box.
+
+Two readings (SPEC §6), switch ``variant``:
+
+* ``"paper"`` — eqs. 41, 43, 47, 48 exactly as printed::
+
+      leader  v = omega x_b + phi (1 - omega) (x_b - x_k)
+      member  v = (1 - omega) x_i + omega [tau1 phi1 (x_b - x_i) + tau2 phi2 (x_r1 - x_r2)]
+      scout   zeta = (fit - mean) / std          (sums to 0)
+
+  As printed these mix positions with differences and pull toward the origin.
+* ``"anchored"`` — every move anchored at a position::
+
+      leader  v = x_b + phi (1 - omega) (x_b - x_k)
+      member  v = x_i + omega tau1 phi1 (x_b - x_i) + (1 - omega) tau2 phi2 (x_r1 - x_r2)
+      scout   w = (zeta - min zeta) / sum(zeta - min zeta)   (a weighted centroid)
+
+Choices where the paper is silent: ``phi`` is drawn per (bee, dimension), independently
+for the two terms of eq. 43; ``k != leader``; ``r1 != r2`` (either may equal ``i``); the
+leader is the current colony's best (re-determined before the onlooker phase);
+``omega = t / T`` with ``t = 0 .. T-1``; eq. 47's ``sigma = 0`` gives ``zeta = 0``
+(paper) or uniform weights ``1/m`` (anchored); scouts are synchronous (all read the
+pre-scout colony). Evaluations: ``SN + 2 SN T + sum(Info.n_scouts)``; the scout
+candidates are computed for all sources every iteration (fixed shapes) and counted
+only where they fire.
+
+References:
+    Paper (this library): sec. 4.2-4.4, eqs. 41-49, Algorithms 1-2, Table 4.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Callable
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+from jax import lax
+
+from uah_jax.optim import colony
+from uah_jax.optim.abc import n_iter_for
+from uah_jax.optim.colony import ColonyState, Info
+
+Array = jax.Array
+
+VARIANTS = ("paper", "anchored")
+
+
+@dataclasses.dataclass(frozen=True)
+class CTSConfig:
+    """Static configuration of CTS-ABC.
+
+    Attributes:
+        colony_size: SN (Table 4: 50). >= 3.
+        max_iter: iterations T (Table 4: 40/200); ``None`` as in
+            :class:`uah_jax.optim.abc.ABCConfig`.
+        limit: abandonment threshold (Table 4: 5).
+        max_evals: optional evaluation budget.
+        tau1, tau2: learning factors of eq. 43 (Table 4: 0.7 / 0.4).
+        m: learning cases per scout (eq. 46; the paper gives no value; default 5).
+        variant: ``"paper"`` (as printed) or ``"anchored"`` (SPEC §6).
+    """
+
+    colony_size: int = 50
+    max_iter: int | None = None
+    limit: int = 5
+    max_evals: int | None = None
+    tau1: float = 0.7
+    tau2: float = 0.4
+    m: int = 5
+    variant: str = "paper"
+
+    @property
+    def n_iter(self) -> int:
+        return n_iter_for(self.colony_size, self.max_iter, self.max_evals)
+
+
+# ------------------------------------------------------------------- the moves (pure)
+
+
+def leader_move(x_best: Array, x_k: Array, phi: Array, omega: Array, variant: str) -> Array:
+    """Eq. 41 (``"paper"``) or its anchored reading. Shapes broadcast (``[D]`` or ``[N, D]``)."""
+    step = phi * (1.0 - omega) * (x_best - x_k)
+    if variant == "paper":
+        return omega * x_best + step
+    return x_best + step
+
+
+def member_move(
+    x_i: Array,
+    x_best: Array,
+    x_r1: Array,
+    x_r2: Array,
+    phi1: Array,
+    phi2: Array,
+    omega: Array,
+    tau1: float,
+    tau2: float,
+    variant: str,
+) -> Array:
+    """Eq. 43 (``"paper"``) or its anchored reading; ``phi1``/``phi2`` per dimension."""
+    guide = tau1 * phi1 * (x_best - x_i)
+    diff = tau2 * phi2 * (x_r1 - x_r2)
+    if variant == "paper":
+        return (1.0 - omega) * x_i + omega * (guide + diff)
+    return x_i + omega * guide + (1.0 - omega) * diff
+
+
+def scout_weights(fit_cases: Array, variant: str) -> Array:
+    """Eq. 47 learning weights over the last axis (``[..., m]``), guarded for sigma = 0.
+
+    ``"paper"``: z-scores ``(fit - mu) / sigma`` (population std), 0 where sigma = 0.
+    ``"anchored"``: z-scores shifted to be non-negative and normalised to sum 1; uniform
+    ``1/m`` where they are all equal.
+    """
+    mu = jnp.mean(fit_cases, axis=-1, keepdims=True)
+    sigma = jnp.std(fit_cases, axis=-1, keepdims=True)
+    ok = sigma > 0
+    z = jnp.where(ok, (fit_cases - mu) / jnp.where(ok, sigma, 1.0), 0.0)
+    if variant == "paper":
+        return z
+    w = z - jnp.min(z, axis=-1, keepdims=True)
+    s = jnp.sum(w, axis=-1, keepdims=True)
+    m = fit_cases.shape[-1]
+    return jnp.where(s > 0, w / jnp.where(s > 0, s, 1.0), 1.0 / m)
+
+
+def transition(weights: Array, x_cases: Array) -> Array:
+    """Eq. 48: ``x_vir = sum_k w_k x_k``; ``weights [..., m]``, ``x_cases [..., m, D]``."""
+    return jnp.sum(weights[..., :, None] * x_cases, axis=-2)
+
+
+def scout_move(x_vir: Array, x_best_other: Array, phi: Array) -> Array:
+    """Eq. 49: ``x_vir + phi (x_best' - x_vir)``."""
+    return x_vir + phi * (x_best_other - x_vir)
+
+
+def best_other(f: Array) -> tuple[Array, Array]:
+    """Index of the best source and, for each source, of the best source other than it."""
+    sn = f.shape[0]
+    rows = jnp.arange(sn)
+    b = jnp.argmin(f)
+    second = jnp.argmin(jnp.where(rows == b, jnp.inf, f))
+    return b, jnp.where(rows == b, second, b)
+
+
+# ------------------------------------------------------------------------------ phases
+
+
+def _propose(key: Array, x: Array, src: Array, leader: Array, omega: Array,
+             config: CTSConfig) -> Array:
+    """Leader/member candidates for the bees working sources ``src`` ``[N]``."""
+    sn, d = x.shape
+    n = src.shape[0]
+    k_phi, k_k, k_r1, k_r2 = jax.random.split(key, 4)
+    phi = jax.random.uniform(k_phi, (2, n, d), x.dtype, -1.0, 1.0)
+    k = colony.other_index(k_k, jnp.broadcast_to(leader, (n,)), sn)
+    r1 = jax.random.randint(k_r1, (n,), 0, sn, dtype=jnp.int32)
+    r2 = colony.other_index(k_r2, r1, sn)
+    x_best = x[leader]
+    x_i = x[src]
+    lead = leader_move(x_best[None, :], x[k], phi[0], omega, config.variant)
+    memb = member_move(x_i, x_best[None, :], x[r1], x[r2], phi[0], phi[1], omega,
+                       config.tau1, config.tau2, config.variant)
+    return jnp.where((src == leader)[:, None], lead, memb)
+
+
+def step(
+    state: ColonyState,
+    key: Array,
+    t: Array,
+    *,
+    objective: Callable,
+    lower: Array,
+    upper: Array,
+    data: Any,
+    config: CTSConfig,
+) -> tuple[ColonyState, Array]:
+    """One CTS-ABC iteration (Algorithm 2, lines 5-45); returns (state, n_scouts)."""
+    sn, d = state.x.shape
+    dtype = state.x.dtype
+    omega = t.astype(dtype) / config.n_iter
+    k_emp, k_roul, k_onl, k_case, k_phi = jax.random.split(key, 5)
+    order = jnp.arange(sn, dtype=jnp.int32)
+
+    # Employed phase (Algorithm 1).
+    leader = jnp.argmin(state.f)
+    v = colony.clip(_propose(k_emp, state.x, order, leader, omega, config), lower, upper)
+    fv = colony.evaluate(objective, v, data)
+    state = colony.greedy(state, v, fv, colony.budget_mask(state.n_evals, order, config.max_evals))
+
+    # Onlooker phase: roulette (eq. 44), then the chosen source's leader/member move.
+    leader = jnp.argmin(state.f)
+    src = colony.roulette(jax.random.uniform(k_roul, (sn,), dtype), colony.fitness(state.f))
+    v = colony.clip(_propose(k_onl, state.x, src, leader, omega, config), lower, upper)
+    fv = colony.evaluate(objective, v, data)
+    allowed = colony.budget_mask(state.n_evals, order, config.max_evals)
+    state = colony.greedy_many(state, src, v, fv, allowed)
+    state = colony.update_best(state)
+
+    # Scout phase (eqs. 45-49): m distinct learning cases other than itself.
+    noise = jax.random.uniform(k_case, (sn, sn), dtype)
+    noise = jnp.where(order[:, None] == order[None, :], -1.0, noise)
+    _, cases = lax.top_k(noise, config.m)  # [SN, m]
+    fit = colony.fitness(state.f)
+    w = scout_weights(fit[cases], config.variant)
+    x_vir = transition(w, state.x[cases])
+    _, other = best_other(state.f)
+    phi = jax.random.uniform(k_phi, (sn, d), dtype, -1.0, 1.0)
+    new = colony.clip(scout_move(x_vir, state.x[other], phi), lower, upper)
+    f_new = colony.evaluate(objective, new, data)
+    fired = state.trials >= config.limit
+    rank = jnp.cumsum(fired, dtype=jnp.int32) - 1
+    fire = fired & colony.budget_mask(state.n_evals, rank, config.max_evals)
+    state = colony.replace(state, new, f_new, fire)
+    state = colony.update_best(state)
+    return state, jnp.sum(fire, dtype=jnp.int32)
+
+
+def run(
+    key: Array,
+    objective: Callable,
+    lower: Array,
+    upper: Array,
+    data: Any = None,
+    config: CTSConfig = CTSConfig(),
+) -> tuple[ColonyState, Info]:
+    """Run CTS-ABC: one ``lax.scan`` over ``config.n_iter`` iterations.
+
+    Args:
+        key: typed PRNG key.
+        objective: ``[D] -> []`` (or ``([D], data) -> []``).
+        lower, upper: ``[D]`` box.
+        data: optional pytree passed to the objective.
+        config: :class:`CTSConfig`.
+
+    Returns:
+        Final :class:`ColonyState` and stacked :class:`Info` (``[n_iter]``).
+    """
+
+    def _step(state, k, t):
+        return step(state, k, t, objective=objective, lower=lower, upper=upper, data=data,
+                    config=config)
+
+    return colony.run_colony(_step, key, objective, lower, upper, data, config.colony_size,
+                             config.n_iter)

@@ -1,0 +1,441 @@
+"""A validated, JSON-serialisable description of one planning problem (SPEC §2, §8).
+
+A :class:`Scenario` is plain frozen Python data (hashable, never traced): the map box,
+start and target, the terrain *spec* (how to build or load the height map), the ground
+threats, the helicopter's parameters, the cost constants and the threat-motion
+parameters of Table 3. Everything is checked when the object is built, with an error
+that names the field and shows the bad value. :meth:`Scenario.to_json` and
+:meth:`Scenario.from_json` round-trip exactly (no pickle, no eval).
+
+Units (SPEC §1): x, y in km; z in m; speeds in km/h; angles in degrees at this boundary.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import json
+import math
+import os
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from uah_jax import terrain as _terrain
+
+__all__ = [
+    "THREAT_KINDS", "Threat", "UAHParams", "CostParams", "MotionParams", "MotionTable",
+    "TerrainSpec", "Scenario",
+]
+
+#: Threat types, in the order used for integer codes inside arrays (0, 1, 2).
+THREAT_KINDS = ("radar", "missile", "gun")
+
+
+def _check_finite(name: str, value) -> None:
+    vals = value if isinstance(value, (tuple, list)) else (value,)
+    for v in vals:
+        if isinstance(v, bool) or not isinstance(v, (int, float)):
+            raise TypeError(f"`{name}` (={value!r}) must be a number or numbers")
+        if not math.isfinite(v):
+            raise ValueError(f"`{name}` (={value!r}) must be finite (no NaN or inf)")
+
+
+def _check(cond: bool, name: str, value, rule: str) -> None:
+    if not cond:
+        raise ValueError(f"`{name}` (={value!r}) {rule}")
+
+
+def _floats(value, n: int, name: str) -> tuple[float, ...]:
+    try:
+        out = tuple(float(v) for v in value)
+    except TypeError:
+        raise TypeError(f"`{name}` (={value!r}) must be a sequence of {n} numbers") from None
+    if len(out) != n:
+        raise ValueError(f"`{name}` (={value!r}) must have {n} entries, got {len(out)}")
+    _check_finite(name, out)
+    return out
+
+
+@dataclass(frozen=True)
+class Threat:
+    """One ground threat.
+
+    Attributes:
+        kind: ``"radar"``, ``"missile"`` or ``"gun"`` (cost eqs. 25, 26, 27).
+        x, y: initial position, km. Its altitude is the terrain height there.
+        heading_deg: initial heading, degrees counter-clockwise from +x; a multiple of
+            45 (the motion model's 8 compass directions, SPEC §3).
+        speed_kmh: initial speed, km/h; ``None`` means the type's mean speed (Table 3).
+        intention: 1 (towards a destination) or 2 (evading), Table 1.
+        radius_km: maximum action distance R_max, km (Table 2).
+    """
+
+    kind: str
+    x: float
+    y: float
+    heading_deg: float = 0.0
+    speed_kmh: float | None = None
+    intention: int = 1
+    radius_km: float = 30.0
+
+    def __post_init__(self):
+        _check(self.kind in THREAT_KINDS, "kind", self.kind, f"must be one of {THREAT_KINDS}")
+        _check_finite("x", self.x)
+        _check_finite("y", self.y)
+        _check_finite("heading_deg", self.heading_deg)
+        _check(float(self.heading_deg) % 45.0 == 0.0, "heading_deg", self.heading_deg,
+               "must be a multiple of 45 (8 compass directions)")
+        if self.speed_kmh is not None:
+            _check_finite("speed_kmh", self.speed_kmh)
+            _check(self.speed_kmh >= 0, "speed_kmh", self.speed_kmh, "must be >= 0")
+        _check(self.intention in (1, 2) and not isinstance(self.intention, bool), "intention",
+               self.intention, "must be 1 or 2")
+        _check_finite("radius_km", self.radius_km)
+        _check(self.radius_km > 0, "radius_km", self.radius_km, "must be > 0")
+
+    @property
+    def code(self) -> int:
+        """Integer type code: index into :data:`THREAT_KINDS`."""
+        return THREAT_KINDS.index(self.kind)
+
+
+@dataclass(frozen=True)
+class UAHParams:
+    """The helicopter (SPEC §8 defaults where the paper is silent).
+
+    Attributes:
+        speed_kmh: constant cruise speed v, km/h (eq. 32 uses it in m/s).
+        n_max: maximum lateral overload, in g (eq. 32).
+        max_pitch_deg: maximum pitch angle, degrees (eqs. 33–35).
+        max_turn_deg: cap on the yaw limit phi_max, degrees (extension); ``None`` uses
+            eq. 32 uncapped, as printed.
+        h_safe: minimal safe height above the terrain H_safe, m (eqs. 29, 37).
+        h_con: concealment height threshold H_con, m (eq. 29).
+    """
+
+    speed_kmh: float = 200.0
+    n_max: float = 2.0
+    max_pitch_deg: float = 30.0
+    max_turn_deg: float | None = 60.0
+    h_safe: float = 30.0
+    h_con: float = 50.0
+
+    def __post_init__(self):
+        for f in ("speed_kmh", "n_max", "max_pitch_deg", "h_safe", "h_con"):
+            _check_finite(f, getattr(self, f))
+        _check(self.speed_kmh > 0, "speed_kmh", self.speed_kmh, "must be > 0")
+        _check(self.n_max > 0, "n_max", self.n_max, "must be > 0")
+        _check(0 < self.max_pitch_deg < 90, "max_pitch_deg", self.max_pitch_deg,
+               "must be in (0, 90)")
+        if self.max_turn_deg is not None:
+            _check_finite("max_turn_deg", self.max_turn_deg)
+            _check(0 < self.max_turn_deg <= 180, "max_turn_deg", self.max_turn_deg,
+                   "must be in (0, 180] or None")
+        _check(self.h_safe >= 0, "h_safe", self.h_safe, "must be >= 0")
+        _check(self.h_con >= 0, "h_con", self.h_con, "must be >= 0")
+
+
+@dataclass(frozen=True)
+class CostParams:
+    """Constants of the cost J = w1 f1 + w2 f2 + w3 f3 + g1 + g2 + g3 (eq. 19).
+
+    Attributes:
+        w1, w2, w3: weights of length (km), threat and altitude (m) terms.
+        cv_radar, cv_missile, cv_gun: basic threat parameters cv (eqs. 25–27).
+        kappa1, kappa2, rcs: radar constants (eq. 25).
+        lambda_yaw, lambda_pitch, lambda_collision: penalty per violation (eqs. 31, 34, 37).
+        d_min_km: lower clamp of threat distances, km; ``None`` = half a terrain cell.
+    """
+
+    w1: float = 10.0
+    w2: float = 1.0
+    w3: float = 1.0
+    cv_radar: float = 1000.0
+    cv_missile: float = 1000.0
+    cv_gun: float = 1000.0
+    kappa1: float = 0.01
+    kappa2: float = 1.0
+    rcs: float = 1.0
+    lambda_yaw: float = 1e4
+    lambda_pitch: float = 1e4
+    lambda_collision: float = 1e4
+    d_min_km: float | None = None
+
+    def __post_init__(self):
+        for f in dataclasses.fields(self):
+            v = getattr(self, f.name)
+            if v is None and f.name == "d_min_km":
+                continue
+            _check_finite(f.name, v)
+            if f.name.startswith(("w", "lambda", "kappa1")):
+                _check(v >= 0, f.name, v, "must be >= 0")
+            else:
+                _check(v > 0, f.name, v, "must be > 0")
+
+
+@dataclass(frozen=True)
+class MotionParams:
+    """Motion-model parameters of one threat type (Table 3; SPEC §3).
+
+    Attributes:
+        c1, c2: intention impact factors Pi_i for intentions 1 and 2 (Table 1, eq. 4).
+        tau1, tau2: speed impact factors Pi_v at/above and below the mean speed (eqs. 6–8).
+        zeta: terrain impact factor (eqs. 10, 11).
+        max_slope_deg: maximum climbing angle, degrees.
+        mean_speed_kmh: average speed v̄, km/h.
+    """
+
+    c1: float
+    c2: float
+    tau1: float
+    tau2: float
+    zeta: float
+    max_slope_deg: float
+    mean_speed_kmh: float
+
+    def __post_init__(self):
+        for f in ("c1", "c2", "tau1", "tau2", "zeta"):
+            v = getattr(self, f)
+            _check_finite(f, v)
+            _check(0 < v < 1, f, v, "must be in (0, 1) (eqs. 4, 9)")
+        _check_finite("max_slope_deg", self.max_slope_deg)
+        _check(0 < self.max_slope_deg <= 90, "max_slope_deg", self.max_slope_deg,
+               "must be in (0, 90]")
+        _check_finite("mean_speed_kmh", self.mean_speed_kmh)
+        _check(self.mean_speed_kmh > 0, "mean_speed_kmh", self.mean_speed_kmh, "must be > 0")
+
+
+@dataclass(frozen=True)
+class MotionTable:
+    """Per-type motion parameters; defaults are Table 3 of the paper."""
+
+    radar: MotionParams = MotionParams(0.7, 0.5, 0.8, 0.45, 0.8, 30.0, 25.0)
+    missile: MotionParams = MotionParams(0.65, 0.45, 0.7, 0.4, 0.7, 40.0, 30.0)
+    gun: MotionParams = MotionParams(0.6, 0.4, 0.6, 0.35, 0.6, 50.0, 35.0)
+
+    def __getitem__(self, kind: str) -> MotionParams:
+        if kind not in THREAT_KINDS:
+            raise KeyError(f"unknown threat kind {kind!r}; expected one of {THREAT_KINDS}")
+        return getattr(self, kind)
+
+
+@dataclass(frozen=True)
+class TerrainSpec:
+    """How to obtain the height map: generated, or loaded from a DEM file.
+
+    Attributes:
+        kind: ``"generated"`` or ``"file"``.
+        style: generator style (``"map1"``, ``"map2"``, ``"flat"``), for ``generated``.
+        seed: generator seed, for ``generated``.
+        path: DEM path (``.npy``, ``.png``, ``.tif``), for ``file``; held absolute.
+        z_scale, z_offset: heights = value * z_scale + z_offset (m), for ``file``.
+        flip_y: reverse the file's rows (north-up images), for ``file``.
+    """
+
+    kind: str = "generated"
+    style: str = "map1"
+    seed: int = 0
+    path: str | None = None
+    z_scale: float = 1.0
+    z_offset: float = 0.0
+    flip_y: bool = False
+
+    def __post_init__(self):
+        _check(self.kind in ("generated", "file"), "terrain.kind", self.kind,
+               "must be 'generated' or 'file'")
+        if self.kind == "generated":
+            _check(self.style in _terrain.TERRAIN_STYLES, "terrain.style", self.style,
+                   f"must be one of {sorted(_terrain.TERRAIN_STYLES)}")
+            _check(isinstance(self.seed, int) and not isinstance(self.seed, bool),
+                   "terrain.seed", self.seed, "must be an integer")
+        else:
+            _check(isinstance(self.path, str) and len(self.path) > 0, "terrain.path", self.path,
+                   "must be a file path for kind 'file'")
+            object.__setattr__(self, "path", os.path.abspath(self.path))
+        _check_finite("terrain.z_scale", self.z_scale)
+        _check_finite("terrain.z_offset", self.z_offset)
+
+    @classmethod
+    def from_file(cls, path, z_scale: float = 1.0, z_offset: float = 0.0,
+                  flip_y: bool = False) -> TerrainSpec:
+        return cls(kind="file", path=os.fspath(path), z_scale=z_scale, z_offset=z_offset,
+                   flip_y=flip_y, style="map1", seed=0)
+
+
+@functools.lru_cache(maxsize=16)
+def _heights(spec: TerrainSpec, shape: tuple[int, int], extent: tuple[float, float]):
+    if spec.kind == "generated":
+        h = _terrain.generate(spec.style, spec.seed, shape, extent)
+    else:
+        h = _terrain.load_heights(spec.path, spec.z_scale, spec.z_offset, spec.flip_y)
+    h.setflags(write=False)
+    return h
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """One planning problem. Built with validation; see module docstring for units.
+
+    Attributes:
+        name: a label.
+        bounds: ``(x_min, x_max, y_min, y_max, z_min, z_max)``: x, y in km, z in m (eq. 20).
+        start: S = ``(x, y, z)`` (km, km, m).
+        target: T = ``(x, y, z)``; ``target.x != start.x`` (the x-planes of eq. 1).
+        cell_km: terrain node spacing, km; a generated terrain has
+            ``(x_max - x_min) / cell_km + 1`` columns (must be an integer count), a DEM
+            file must have exactly the columns and rows the bounds imply.
+        terrain: a :class:`TerrainSpec`.
+        threats: a tuple of :class:`Threat`.
+        uah: :class:`UAHParams`.
+        cost: :class:`CostParams`.
+        motion: :class:`MotionTable` (Table 3 by default).
+    """
+
+    name: str
+    bounds: tuple[float, float, float, float, float, float]
+    start: tuple[float, float, float]
+    target: tuple[float, float, float]
+    cell_km: float = 1.0
+    terrain: TerrainSpec = TerrainSpec()
+    threats: tuple[Threat, ...] = ()
+    uah: UAHParams = UAHParams()
+    cost: CostParams = CostParams()
+    motion: MotionTable = MotionTable()
+
+    def __post_init__(self):
+        b = _floats(self.bounds, 6, "bounds")
+        object.__setattr__(self, "bounds", b)
+        x0, x1, y0, y1, z0, z1 = b
+        _check(x0 < x1 and y0 < y1 and z0 < z1, "bounds", b,
+               "must satisfy x_min < x_max, y_min < y_max, z_min < z_max")
+        _check_finite("cell_km", self.cell_km)
+        _check(self.cell_km > 0, "cell_km", self.cell_km, "must be > 0")
+        for nm in ("start", "target"):
+            p = _floats(getattr(self, nm), 3, nm)
+            object.__setattr__(self, nm, p)
+            inside = x0 <= p[0] <= x1 and y0 <= p[1] <= y1 and z0 <= p[2] <= z1
+            _check(inside, nm, p, f"lies outside the map box x in [{x0}, {x1}], "
+                   f"y in [{y0}, {y1}], z in [{z0}, {z1}]")
+        _check(self.start[0] != self.target[0], "target", self.target,
+               "must differ from `start` in x (the path is encoded on x-planes, eq. 1)")
+        threats = tuple(self.threats)
+        object.__setattr__(self, "threats", threats)
+        for i, t in enumerate(threats):
+            if not isinstance(t, Threat):
+                raise TypeError(f"`threats[{i}]` (={t!r}) must be a Threat")
+            _check(x0 <= t.x <= x1 and y0 <= t.y <= y1, f"threats[{i}]", (t.x, t.y),
+                   f"lies outside the map x in [{x0}, {x1}], y in [{y0}, {y1}]")
+        for nm, typ in (("terrain", TerrainSpec), ("uah", UAHParams), ("cost", CostParams),
+                        ("motion", MotionTable)):
+            if not isinstance(getattr(self, nm), typ):
+                raise TypeError(f"`{nm}` (={getattr(self, nm)!r}) must be a {typ.__name__}")
+        shape = self.grid_shape
+        if self.terrain.kind == "file":
+            h = _heights(self.terrain, shape, self.extent)
+            _check(tuple(h.shape) == shape, "terrain", self.terrain.path,
+                   f"has shape {tuple(h.shape)} (rows, cols), but the bounds and "
+                   f"`cell_km`={self.cell_km} imply {shape}")
+
+    # -- derived -------------------------------------------------------------------------
+    @property
+    def extent(self) -> tuple[float, float]:
+        """``(x extent, y extent)`` of the map, km."""
+        x0, x1, y0, y1, _, _ = self.bounds
+        return (x1 - x0, y1 - y0)
+
+    @property
+    def grid_shape(self) -> tuple[int, int]:
+        """``(H, W)`` terrain nodes implied by the bounds and ``cell_km``."""
+        wx, wy = self.extent
+        nx, ny = wx / self.cell_km, wy / self.cell_km
+        for nm, n in (("x", nx), ("y", ny)):
+            _check(abs(n - round(n)) < 1e-6 and round(n) >= 1, "cell_km", self.cell_km,
+                   f"must divide the map's {nm} extent ({wx if nm == 'x' else wy} km) "
+                   "into a whole number of cells")
+        return (int(round(ny)) + 1, int(round(nx)) + 1)
+
+    def heights(self) -> np.ndarray:
+        """The terrain heights ``[H, W]`` (m) as a read-only NumPy array (cached)."""
+        return _heights(self.terrain, self.grid_shape, self.extent)
+
+    def terrain_model(self) -> _terrain.Terrain:
+        """The :class:`~uah_jax.Terrain` pytree of this scenario."""
+        return _terrain.Terrain.from_array(self.heights(), self.cell_km, self.bounds[0],
+                                           self.bounds[2])
+
+    def replace(self, **changes) -> Scenario:
+        """A copy with some fields changed (validated again)."""
+        return dataclasses.replace(self, **changes)
+
+    # -- JSON ----------------------------------------------------------------------------
+    def to_dict(self) -> dict[str, Any]:
+        return _to_jsonable(self)
+
+    def to_json(self, path) -> None:
+        """Writes the scenario as JSON (floats written with ``repr``: exact round trip)."""
+        with open(path, "w", encoding="utf-8") as fh:
+            json.dump(self.to_dict(), fh, indent=2)
+            fh.write("\n")
+
+    @classmethod
+    def from_dict(cls, data: dict, base_dir: str | None = None) -> Scenario:
+        """Builds from a dict as written by :meth:`to_dict`; unknown keys are errors.
+
+        A relative DEM path is resolved against ``base_dir`` (the JSON file's folder).
+        """
+        data = dict(data)
+        terrain = dict(data.get("terrain", {}))
+        if terrain.get("path") and base_dir and not os.path.isabs(terrain["path"]):
+            terrain["path"] = os.path.join(base_dir, terrain["path"])
+        kw = _fields_of(cls, data, "scenario")
+        kw["terrain"] = TerrainSpec(**_fields_of(TerrainSpec, terrain, "terrain"))
+        kw["threats"] = tuple(Threat(**_fields_of(Threat, t, f"threats[{i}]"))
+                              for i, t in enumerate(data.get("threats", [])))
+        kw["uah"] = UAHParams(**_fields_of(UAHParams, data.get("uah", {}), "uah"))
+        kw["cost"] = CostParams(**_fields_of(CostParams, data.get("cost", {}), "cost"))
+        motion = data.get("motion", {})
+        _fields_of(MotionTable, motion, "motion")
+        kw["motion"] = MotionTable(**{k: MotionParams(**_fields_of(MotionParams, v, f"motion.{k}"))
+                                      for k, v in motion.items()})
+        for k in ("bounds", "start", "target"):
+            if k in kw:
+                kw[k] = tuple(kw[k])
+        return cls(**kw)
+
+    @classmethod
+    def from_json(cls, path) -> Scenario:
+        """Reads a scenario written by :meth:`to_json` (or by hand), validating it."""
+        with open(path, encoding="utf-8") as fh:
+            try:
+                data = json.load(fh)
+            except json.JSONDecodeError as e:
+                raise ValueError(f"scenario file {os.fspath(path)!r} is not valid JSON: {e}") from e
+        if not isinstance(data, dict):
+            raise ValueError(f"scenario file {os.fspath(path)!r} must hold a JSON object")
+        return cls.from_dict(data, base_dir=os.path.dirname(os.path.abspath(path)))
+
+
+_NESTED = ("terrain", "threats", "uah", "cost", "motion")
+
+
+def _fields_of(cls, data, where: str) -> dict:
+    if not isinstance(data, dict):
+        raise ValueError(f"`{where}` (={data!r}) must be a JSON object")
+    names = {f.name for f in dataclasses.fields(cls)}
+    unknown = sorted(set(data) - names)
+    if unknown:
+        raise ValueError(f"`{where}` has unknown field(s) {unknown}; known: {sorted(names)}")
+    if cls is Scenario:
+        return {k: v for k, v in data.items() if k not in _NESTED}
+    return dict(data)
+
+
+def _to_jsonable(obj):
+    if dataclasses.is_dataclass(obj):
+        return {f.name: _to_jsonable(getattr(obj, f.name)) for f in dataclasses.fields(obj)}
+    if isinstance(obj, (tuple, list)):
+        return [_to_jsonable(v) for v in obj]
+    return obj
+

@@ -1,0 +1,98 @@
+"""Threat fields: what the path cost needs to know about the ground threats (SPEC §5.2, §5.6).
+
+For each threat k the cost needs, at a point (x, y) km and time t h:
+
+* ``d_b``: the horizontal distance (km) to the threat's nearest possible position at t,
+* the terrain height (m) of that nearest position, so the missile term can form the
+  3-D distance ``d_o`` (eq. 26),
+
+plus the threat's radius R_max, type code and whether the slot is in use (threats are
+padded with a mask so that shapes never change across replans).
+
+Any pytree with the attributes ``radius [K]``, ``kind [K]`` (int: 0 radar, 1 missile,
+2 gun), ``active [K]`` (bool) and a method ``sample(x, y, t) -> (dist2, height)`` taking
+arrays ``[P]`` and returning ``[P, K]`` arrays (squared horizontal distance in km², and
+height in m) is a threat field. The cost calls only that, so it never cares which kind it
+gets: :class:`StaticField` (threats that do not move: analytic distance to a point, a few
+flops) here, and the gridded forecast field of :mod:`uah_jax.threats.forecast`.
+Squared distances are returned because the cost compares ``d_b <= R_max`` as
+``d_b^2 <= R_max^2`` and needs ``1/d_b`` as one ``rsqrt``.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple, Protocol
+
+import jax.numpy as jnp
+import numpy as np
+
+__all__ = ["ThreatField", "StaticField", "static_field"]
+
+
+class ThreatField(Protocol):
+    """The interface every threat field provides (structural; see module docstring)."""
+
+    radius: jnp.ndarray  # [K] km
+    kind: jnp.ndarray  # [K] int32
+    active: jnp.ndarray  # [K] bool
+
+    def sample(self, x, y, t):  # [P], [P], [P] -> ([P, K] km², [P, K] m)
+        ...
+
+
+class StaticField(NamedTuple):
+    """Threats that stay where they are: distance to a fixed point.
+
+    Attributes:
+        xy: ``[K, 2]`` threat positions, km.
+        height: ``[K]`` terrain height at each threat, m.
+        radius: ``[K]`` R_max, km.
+        kind: ``[K]`` int32 type codes (index into ``uah_jax.scenario.THREAT_KINDS``).
+        active: ``[K]`` bool; padded slots are ``False`` and contribute no cost.
+    """
+
+    xy: jnp.ndarray
+    height: jnp.ndarray
+    radius: jnp.ndarray
+    kind: jnp.ndarray
+    active: jnp.ndarray
+
+    def sample(self, x, y, t):
+        """Squared horizontal distance (km²) and height (m), each ``[P, K]``; ``t`` unused."""
+        del t
+        dx = x[:, None] - self.xy[None, :, 0]
+        dy = y[:, None] - self.xy[None, :, 1]
+        dist2 = dx * dx + dy * dy
+        return dist2, jnp.broadcast_to(self.height[None, :], dist2.shape)
+
+
+def static_field(scenario, pad_to: int | None = None) -> StaticField:
+    """The :class:`StaticField` of a scenario's threats at their initial positions.
+
+    Args:
+        scenario: a :class:`~uah_jax.Scenario`.
+        pad_to: pad the threat axis to this many slots (inactive), so scenarios with
+            different threat counts share one compiled cost; default: no padding.
+
+    Raises:
+        ValueError: if ``pad_to`` is smaller than the number of threats.
+    """
+    threats = scenario.threats
+    k = len(threats)
+    size = k if pad_to is None else int(pad_to)
+    if size < k:
+        raise ValueError(f"`pad_to` (={pad_to}) must be >= the number of threats ({k})")
+    terrain = scenario.terrain_model()
+    xy = np.zeros((size, 2), np.float32)
+    radius = np.ones(size, np.float32)
+    kind = np.zeros(size, np.int32)
+    active = np.zeros(size, bool)
+    for i, t in enumerate(threats):
+        xy[i] = (t.x, t.y)
+        radius[i] = t.radius_km
+        kind[i] = t.code
+        active[i] = True
+    xy_j = jnp.asarray(xy)
+    height = terrain.height(xy_j[:, 0], xy_j[:, 1])
+    return StaticField(xy_j, height.astype(jnp.float32), jnp.asarray(radius), jnp.asarray(kind),
+                       jnp.asarray(active))
