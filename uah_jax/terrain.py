@@ -51,7 +51,7 @@ class Terrain(NamedTuple):
         """
         h = np.asarray(heights, dtype=np.float64)
         if h.ndim != 2 or h.shape[0] < 2 or h.shape[1] < 2:
-            raise ValueError(f"`heights` must be a 2-D array of at least 2 x 2, got shape {h.shape}")
+            raise ValueError(f"`heights` must be 2-D and at least 2 x 2, got shape {h.shape}")
         if not np.all(np.isfinite(h)):
             bad = int(np.size(h) - np.count_nonzero(np.isfinite(h)))
             raise ValueError(f"`heights` holds {bad} NaN or inf value(s)")
