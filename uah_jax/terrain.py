@@ -124,7 +124,7 @@ def bilinear(grid, u, v):
 TERRAIN_STYLES: dict[str, dict[str, float]] = {
     "map1": dict(n_hills=14, hill_height=(80.0, 320.0), hill_width=(0.04, 0.10),
                  n_valleys=3, valley_depth=40.0, plain_level=60.0, base=20.0, ceiling=600.0),
-    "map2": dict(n_hills=60, hill_height=(120.0, 520.0), hill_width=(0.02, 0.06),
+    "map2": dict(n_hills=90, hill_height=(150.0, 500.0), hill_width=(0.012, 0.04),
                  n_valleys=8, valley_depth=60.0, plain_level=30.0, base=20.0, ceiling=750.0),
     "flat": dict(n_hills=0, hill_height=(0.0, 0.0), hill_width=(0.1, 0.1),
                  n_valleys=0, valley_depth=0.0, plain_level=0.0, base=0.0, ceiling=0.0),
