@@ -149,8 +149,10 @@ def test_altitude_and_collision_thresholds(z, collide, f3):
 
 def test_segment_samples_catch_a_mountain_between_waypoints():
     s = uah_jax.scenarios.map2()
-    h = np.asarray(s.heights())
+    h = np.array(s.heights())
+    h[:15], h[-15:], h[:, :15], h[:, -15:] = 0, 0, 0, 0  # highest peak away from the edges
     i, j = np.unravel_index(np.argmax(h), h.shape)
+    assert h[i, j] > 400.0
     peak_x = j * s.cell_km
     # Two planes around the peak (n = 1 gives a single plane at the middle).
     n = 1

@@ -11,8 +11,9 @@ padded with a mask so that shapes never change across replans).
 
 Any pytree with the attributes ``radius [K]``, ``kind [K]`` (int: 0 radar, 1 missile,
 2 gun), ``active [K]`` (bool) and a method ``sample(x, y, t) -> (dist2, height)`` taking
-arrays ``[P]`` and returning ``[P, K]`` arrays (squared horizontal distance in km², and
-height in m) is a threat field. The cost calls only that, so it never cares which kind it
+arrays ``[P]`` and returning ``[K, P]`` arrays (squared horizontal distance in km², and
+height in m; threats first so that the long point axis is the minor, vectorised one) is
+a threat field. The cost calls only that, so it never cares which kind it
 gets: :class:`StaticField` (threats that do not move: analytic distance to a point, a few
 flops) here, and the gridded forecast field of :mod:`uah_jax.threats.forecast`.
 Squared distances are returned because the cost compares ``d_b <= R_max`` as
@@ -36,7 +37,7 @@ class ThreatField(Protocol):
     kind: jnp.ndarray  # [K] int32
     active: jnp.ndarray  # [K] bool
 
-    def sample(self, x, y, t):  # [P], [P], [P] -> ([P, K] km², [P, K] m)
+    def sample(self, x, y, t):  # [P], [P], [P] -> ([K, P] km², [K, P] m)
         ...
 
 
@@ -58,12 +59,12 @@ class StaticField(NamedTuple):
     active: jnp.ndarray
 
     def sample(self, x, y, t):
-        """Squared horizontal distance (km²) and height (m), each ``[P, K]``; ``t`` unused."""
+        """Squared horizontal distance (km²) and height (m), each ``[K, P]``; ``t`` unused."""
         del t
-        dx = x[:, None] - self.xy[None, :, 0]
-        dy = y[:, None] - self.xy[None, :, 1]
+        dx = x[None, :] - self.xy[:, 0:1]
+        dy = y[None, :] - self.xy[:, 1:2]
         dist2 = dx * dx + dy * dy
-        return dist2, jnp.broadcast_to(self.height[None, :], dist2.shape)
+        return dist2, jnp.broadcast_to(self.height[:, None], dist2.shape)
 
 
 def static_field(scenario, pad_to: int | None = None) -> StaticField:
