@@ -285,3 +285,25 @@ def test_f1_invariant_under_translation(presets, dx, dy, u):
     f0 = float(_jit_terms(p0, jnp.asarray(E0, jnp.float32)).f1)
     f1 = float(_jit_terms(p1, jnp.asarray(E1, jnp.float32)).f1)
     assert f1 == pytest.approx(f0, rel=1e-4)
+
+
+def test_padding_threats_changes_nothing_and_new_data_does_not_recompile(presets):
+    s = presets["map1"]
+    p = uah_jax.make_problem(s)
+    padded = uah_jax.make_problem(s, field=uah_jax.static_field(s, pad_to=6))
+    E = jnp.asarray(_random_E(np.random.default_rng(7), p, 4), jnp.float32)
+    traces = []
+
+    def f(problem, E):
+        traces.append(1)
+        return jax.vmap(uah_jax.path_cost, in_axes=(None, 0))(problem, E)
+
+    jf = jax.jit(f)
+    base = jf(p, E)
+    # New data of the same shapes (another start point and time, other weights): no retrace.
+    moved = uah_jax.make_problem(s, start=(30.0, 40.0, 300.0), t0=0.25, w2=3.0)
+    jf(moved, E)
+    assert len(traces) == 1
+    np.testing.assert_allclose(np.asarray(jax.jit(f)(padded, E)), np.asarray(base), rtol=1e-6)
+    with pytest.raises(ValueError, match=r"`pad_to` \(=2\) must be >= the number of threats"):
+        uah_jax.static_field(s, pad_to=2)
