@@ -75,27 +75,28 @@ def abc_move(x: Array, src: Array, k: Array, j: Array, phi: Array) -> Array:
         src: ``[N]`` source index of each bee.
         k: ``[N]`` neighbour index (``k != src``).
         j: ``[N]`` the dimension that moves.
-        phi: ``[N]`` draws in ``(-1, 1)``.
+        phi: ``[N]`` draws in ``[-1, 1)``.
 
     Returns:
         ``[N, D]``: ``x[src]`` with coordinate ``j`` replaced by
         ``x[src, j] + phi (x[src, j] - x[k, j])`` (not clipped).
     """
     xi = x[src]
-    n = src.shape[0]
-    rows = jnp.arange(n)
-    xij = xi[rows, j]
-    xkj = x[k, j]
-    return xi.at[rows, j].set(xij + phi * (xij - xkj))
+    hit = jnp.arange(x.shape[1])[None, :] == j[:, None]
+    return jnp.where(hit, xi + phi[:, None] * (xi - x[k]), xi)
 
 
-def _move_batch(key: Array, x: Array, src: Array) -> Array:
+def _move_batch(bits: colony.Bits, x: Array, src: Array) -> Array:
     sn, d = x.shape
-    k_k, k_j, k_phi = jax.random.split(key, 3)
-    k = colony.other_index(k_k, src, sn)
-    j = jax.random.randint(k_j, src.shape, 0, d, dtype=jnp.int32)
-    phi = jax.random.uniform(k_phi, src.shape, x.dtype, -1.0, 1.0)
+    k = bits.other(src, sn)
+    j = bits.randint(src.shape, d)
+    phi = bits.uniform(src.shape, x.dtype, -1.0, 1.0)
     return abc_move(x, src, k, j, phi)
+
+
+def n_bits(sn: int, d: int) -> int:
+    """32-bit words one iteration draws: (k, j, phi) x 2 phases + roulette + scout."""
+    return 7 * sn + d
 
 
 def step(
@@ -108,34 +109,37 @@ def step(
     upper: Array,
     data: Any,
     config: ABCConfig,
+    budget: Any = None,
 ) -> tuple[ColonyState, Array]:
     """One ABC iteration (employed, onlooker, scout); returns (state, n_scouts)."""
     del t
-    sn = state.x.shape[0]
-    k_emp, k_onl, k_roul, k_sct = jax.random.split(key, 4)
+    sn, d = state.x.shape
+    bits = colony.Bits(key, n_bits(sn, d))
     order = jnp.arange(sn, dtype=jnp.int32)
 
     # Employed bees: bee i works source i.
-    v = colony.clip(_move_batch(k_emp, state.x, order), lower, upper)
+    v = colony.clip(_move_batch(bits, state.x, order), lower, upper)
     fv = colony.evaluate(objective, v, data)
-    state = colony.greedy(state, v, fv, colony.budget_mask(state.n_evals, order, config.max_evals))
+    state = colony.greedy(state, v, fv, colony.budget_mask(state.n_evals, order, budget))
 
     # Onlooker bees: roulette on eq. 39 fitness (eq. 44), then the same move.
-    src = colony.roulette(jax.random.uniform(k_roul, (sn,), state.x.dtype), colony.fitness(state.f))
-    v = colony.clip(_move_batch(k_onl, state.x, src), lower, upper)
+    src = colony.roulette(bits.uniform((sn,), state.x.dtype), colony.fitness(state.f))
+    v = colony.clip(_move_batch(bits, state.x, src), lower, upper)
     fv = colony.evaluate(objective, v, data)
-    allowed = colony.budget_mask(state.n_evals, order, config.max_evals)
+    allowed = colony.budget_mask(state.n_evals, order, budget)
     state = colony.greedy_many(state, src, v, fv, allowed)
     state = colony.update_best(state)
 
     # One scout: the most-tried source, if it reached the limit (eq. 38).
     s = jnp.argmax(state.trials)
-    new = colony.uniform_in_box(k_sct, (1, lower.shape[0]), lower, upper)
+    u = bits.uniform((1, d), state.x.dtype)
+    bits.done()
+    new = lower[None, :] + u * (upper - lower)[None, :]
     f_new = colony.evaluate(objective, new, data)
     fire = (
         (order == s)
         & (state.trials[s] >= config.limit)
-        & colony.budget_mask(state.n_evals, jnp.zeros((), jnp.int32), config.max_evals)
+        & colony.budget_mask(state.n_evals, jnp.zeros((), jnp.int32), budget)
     )
     state = colony.replace(state, jnp.broadcast_to(new, state.x.shape),
                            jnp.broadcast_to(f_new, state.f.shape), fire)
@@ -150,6 +154,7 @@ def run(
     upper: Array,
     data: Any = None,
     config: ABCConfig = ABCConfig(),
+    budget: Any = None,
 ) -> tuple[ColonyState, Info]:
     """Run the canonical ABC: one ``lax.scan`` over ``config.n_iter`` iterations.
 
@@ -159,14 +164,18 @@ def run(
         lower, upper: ``[D]`` box.
         data: optional pytree passed to the objective.
         config: :class:`ABCConfig`.
+        budget: evaluation budget, overriding ``config.max_evals``; may be a traced
+            int32 scalar (so sweeping budgets at a fixed ``max_iter`` does not recompile).
 
     Returns:
         Final :class:`ColonyState` and stacked :class:`Info` (``[n_iter]``).
     """
 
+    budget = config.max_evals if budget is None else budget
+
     def _step(state, k, t):
         return step(state, k, t, objective=objective, lower=lower, upper=upper, data=data,
-                    config=config)
+                    config=config, budget=budget)
 
     return colony.run_colony(_step, key, objective, lower, upper, data, config.colony_size,
                              config.n_iter)

@@ -100,14 +100,17 @@ def fitness(f: Array) -> Array:
 
 
 def clip(x: Array, lower: Array, upper: Array) -> Array:
-    """Clip positions into the box (SPEC §2: after every move)."""
-    return jnp.clip(x, lower, upper)
+    """Clip positions ``[..., D]`` into the box ``[D]`` (SPEC §2: after every move)."""
+    lead = (1,) * (x.ndim - 1)
+    return jnp.clip(x, lower.reshape(lead + lower.shape), upper.reshape(lead + upper.shape))
 
 
 def uniform_in_box(key: Array, shape: tuple[int, ...], lower: Array, upper: Array) -> Array:
     """Eq. 38: ``lower + rand(0, 1) * (upper - lower)``; ``shape`` ends with ``D``."""
     u = jax.random.uniform(key, shape, dtype=lower.dtype)
-    return lower + u * (upper - lower)
+    lead = (1,) * (len(shape) - 1)
+    lo, hi = lower.reshape(lead + lower.shape), upper.reshape(lead + upper.shape)
+    return lo + u * (hi - lo)
 
 
 def roulette(u: Array, fit: Array) -> Array:
@@ -129,20 +132,85 @@ def roulette(u: Array, fit: Array) -> Array:
     return jnp.minimum(idx, sn - 1).astype(jnp.int32)
 
 
-def other_index(key: Array, exclude: Array, n: int) -> Array:
-    """Uniform index in ``0..n-1`` different from ``exclude`` (same shape as it)."""
-    k = jax.random.randint(key, exclude.shape, 0, n - 1, dtype=jnp.int32)
+def skip(k: Array, exclude: Array) -> Array:
+    """Map ``k`` in ``0..n-2`` to ``0..n-1`` without ``exclude`` (uniform stays uniform)."""
     return k + (k >= exclude).astype(jnp.int32)
+
+
+def _fmix32(h: Array) -> Array:
+    """MurmurHash3's 32-bit finaliser (a bijection with full avalanche)."""
+    h = h ^ (h >> 16)
+    h = h * jnp.uint32(0x85EBCA6B)
+    h = h ^ (h >> 13)
+    h = h * jnp.uint32(0xC2B2AE35)
+    return h ^ (h >> 16)
+
+
+class Bits:
+    """All random numbers of one iteration from ONE key, sliced at trace time.
+
+    The key yields two threefry words (one ``jax.random.bits`` call); a counter-based
+    hash expands them into ``n`` words: ``fmix32(fmix32(i * 0x9E3779B9 + s0) ^ s1)``.
+    On CPU every ``jax.random`` call lowers to a rolled threefry loop at ~8-10 ns per
+    word, so CTS-ABC's ~10k draws per iteration (SN = 50, D = 40) cost ~110 us with
+    threefry and ~8 us with the hash (measured on the 2-core CI CPU); the draws stay a
+    deterministic function of the explicit key. Uniforms take the top 24 bits (float32)
+    or all 32 (float64); integers in ``[0, n)`` use ``bits % n`` (bias < ``n / 2**32``).
+
+    Args:
+        key: typed PRNG key (used once).
+        n: number of 32-bit words the iteration consumes (checked by :meth:`done`).
+    """
+
+    def __init__(self, key: Array, n: int):
+        seed = jax.random.bits(key, (2,), jnp.uint32)
+        count = jnp.arange(n, dtype=jnp.uint32)
+        self._bits = _fmix32(_fmix32(count * jnp.uint32(0x9E3779B9) + seed[0]) ^ seed[1])
+        self._n = n
+        self._pos = 0
+
+    def _take(self, shape: tuple[int, ...]) -> Array:
+        size = 1
+        for s in shape:
+            size *= s
+        if self._pos + size > self._n:
+            raise RuntimeError(f"Bits: asked for {self._pos + size} words, drew {self._n}")
+        out = self._bits[self._pos : self._pos + size].reshape(shape)
+        self._pos += size
+        return out
+
+    def uniform(self, shape: tuple[int, ...], dtype: Any, minval: float = 0.0,
+                maxval: float = 1.0) -> Array:
+        b = self._take(shape)
+        if jnp.dtype(dtype) == jnp.float64:
+            u = b.astype(dtype) * (2.0**-32)
+        else:
+            u = (b >> 8).astype(dtype) * (2.0**-24)
+        return minval + u * (maxval - minval)
+
+    def randint(self, shape: tuple[int, ...], n: int) -> Array:
+        return (self._take(shape) % jnp.uint32(n)).astype(jnp.int32)
+
+    def other(self, exclude: Array, n: int) -> Array:
+        """Uniform index in ``0..n-1`` different from ``exclude`` (its shape)."""
+        return skip(self.randint(exclude.shape, n - 1), exclude)
+
+    def done(self) -> None:
+        if self._pos != self._n:
+            raise RuntimeError(f"Bits: drew {self._n} words but used {self._pos}")
 
 
 # ------------------------------------------------------------------------------- budget
 
 
-def budget_mask(n_evals: Array, order: Array, max_evals: int | None) -> Array:
-    """True where candidate number ``order`` (0-based within the phase) is affordable."""
-    if max_evals is None:
+def budget_mask(n_evals: Array, order: Array, budget: Any) -> Array:
+    """True where candidate number ``order`` (0-based within the phase) is affordable.
+
+    ``budget`` is None (no budget) or an int / int32 scalar (possibly traced).
+    """
+    if budget is None:
         return jnp.ones(order.shape, dtype=bool)
-    return n_evals + order < max_evals
+    return n_evals + order < budget
 
 
 # ------------------------------------------------------------------------------ phases

@@ -46,7 +46,6 @@ from typing import Any
 
 import jax
 import jax.numpy as jnp
-from jax import lax
 
 from uah_jax.optim import colony
 from uah_jax.optim.abc import n_iter_for
@@ -158,22 +157,45 @@ def best_other(f: Array) -> tuple[Array, Array]:
 # ------------------------------------------------------------------------------ phases
 
 
-def _propose(key: Array, x: Array, src: Array, leader: Array, omega: Array,
+def learning_cases(bits: colony.Bits, sn: int, m: int) -> Array:
+    """``[SN, m]`` distinct indices of other sources for each source (eq. 46).
+
+    Floyd's algorithm draws a uniform m-subset of ``0..SN-2`` in m steps; ``skip`` then
+    maps it onto the sources other than the row's own.
+    """
+    n = sn - 1
+    chosen: list[Array] = []
+    for top in range(n - m, n):
+        t = bits.randint((sn,), top + 1)
+        if chosen:
+            seen = jnp.any(jnp.stack(chosen, axis=1) == t[:, None], axis=1)
+            t = jnp.where(seen, top, t)
+        chosen.append(t)
+    cases = jnp.stack(chosen, axis=1)
+    return colony.skip(cases, jnp.arange(sn, dtype=jnp.int32)[:, None])
+
+
+def _propose(bits: colony.Bits, x: Array, src: Array, leader: Array, omega: Array,
              config: CTSConfig) -> Array:
     """Leader/member candidates for the bees working sources ``src`` ``[N]``."""
     sn, d = x.shape
     n = src.shape[0]
-    k_phi, k_k, k_r1, k_r2 = jax.random.split(key, 4)
-    phi = jax.random.uniform(k_phi, (2, n, d), x.dtype, -1.0, 1.0)
-    k = colony.other_index(k_k, jnp.broadcast_to(leader, (n,)), sn)
-    r1 = jax.random.randint(k_r1, (n,), 0, sn, dtype=jnp.int32)
-    r2 = colony.other_index(k_r2, r1, sn)
+    phi1 = bits.uniform((n, d), x.dtype, -1.0, 1.0)
+    phi2 = bits.uniform((n, d), x.dtype, -1.0, 1.0)
+    k = bits.other(jnp.broadcast_to(leader, (n,)), sn)
+    r1 = bits.randint((n,), sn)
+    r2 = bits.other(r1, sn)
     x_best = x[leader]
-    x_i = x[src]
-    lead = leader_move(x_best[None, :], x[k], phi[0], omega, config.variant)
-    memb = member_move(x_i, x_best[None, :], x[r1], x[r2], phi[0], phi[1], omega,
+    lead = leader_move(x_best[None, :], x[k], phi1, omega, config.variant)
+    memb = member_move(x[src], x_best[None, :], x[r1], x[r2], phi1, phi2, omega,
                        config.tau1, config.tau2, config.variant)
     return jnp.where((src == leader)[:, None], lead, memb)
+
+
+def n_bits(sn: int, d: int, m: int) -> int:
+    """32-bit words one iteration draws."""
+    propose = 2 * sn * d + 3 * sn
+    return 2 * propose + sn + m * sn + sn * d
 
 
 def step(
@@ -186,43 +208,42 @@ def step(
     upper: Array,
     data: Any,
     config: CTSConfig,
+    budget: Any = None,
 ) -> tuple[ColonyState, Array]:
     """One CTS-ABC iteration (Algorithm 2, lines 5-45); returns (state, n_scouts)."""
     sn, d = state.x.shape
     dtype = state.x.dtype
     omega = t.astype(dtype) / config.n_iter
-    k_emp, k_roul, k_onl, k_case, k_phi = jax.random.split(key, 5)
+    bits = colony.Bits(key, n_bits(sn, d, config.m))
     order = jnp.arange(sn, dtype=jnp.int32)
 
     # Employed phase (Algorithm 1).
     leader = jnp.argmin(state.f)
-    v = colony.clip(_propose(k_emp, state.x, order, leader, omega, config), lower, upper)
+    v = colony.clip(_propose(bits, state.x, order, leader, omega, config), lower, upper)
     fv = colony.evaluate(objective, v, data)
-    state = colony.greedy(state, v, fv, colony.budget_mask(state.n_evals, order, config.max_evals))
+    state = colony.greedy(state, v, fv, colony.budget_mask(state.n_evals, order, budget))
 
     # Onlooker phase: roulette (eq. 44), then the chosen source's leader/member move.
     leader = jnp.argmin(state.f)
-    src = colony.roulette(jax.random.uniform(k_roul, (sn,), dtype), colony.fitness(state.f))
-    v = colony.clip(_propose(k_onl, state.x, src, leader, omega, config), lower, upper)
+    src = colony.roulette(bits.uniform((sn,), dtype), colony.fitness(state.f))
+    v = colony.clip(_propose(bits, state.x, src, leader, omega, config), lower, upper)
     fv = colony.evaluate(objective, v, data)
-    allowed = colony.budget_mask(state.n_evals, order, config.max_evals)
+    allowed = colony.budget_mask(state.n_evals, order, budget)
     state = colony.greedy_many(state, src, v, fv, allowed)
     state = colony.update_best(state)
 
     # Scout phase (eqs. 45-49): m distinct learning cases other than itself.
-    noise = jax.random.uniform(k_case, (sn, sn), dtype)
-    noise = jnp.where(order[:, None] == order[None, :], -1.0, noise)
-    _, cases = lax.top_k(noise, config.m)  # [SN, m]
-    fit = colony.fitness(state.f)
-    w = scout_weights(fit[cases], config.variant)
+    cases = learning_cases(bits, sn, config.m)  # [SN, m]
+    w = scout_weights(colony.fitness(state.f)[cases], config.variant)
     x_vir = transition(w, state.x[cases])
     _, other = best_other(state.f)
-    phi = jax.random.uniform(k_phi, (sn, d), dtype, -1.0, 1.0)
+    phi = bits.uniform((sn, d), dtype, -1.0, 1.0)
+    bits.done()
     new = colony.clip(scout_move(x_vir, state.x[other], phi), lower, upper)
     f_new = colony.evaluate(objective, new, data)
     fired = state.trials >= config.limit
     rank = jnp.cumsum(fired, dtype=jnp.int32) - 1
-    fire = fired & colony.budget_mask(state.n_evals, rank, config.max_evals)
+    fire = fired & colony.budget_mask(state.n_evals, rank, budget)
     state = colony.replace(state, new, f_new, fire)
     state = colony.update_best(state)
     return state, jnp.sum(fire, dtype=jnp.int32)
@@ -235,6 +256,7 @@ def run(
     upper: Array,
     data: Any = None,
     config: CTSConfig = CTSConfig(),
+    budget: Any = None,
 ) -> tuple[ColonyState, Info]:
     """Run CTS-ABC: one ``lax.scan`` over ``config.n_iter`` iterations.
 
@@ -244,14 +266,17 @@ def run(
         lower, upper: ``[D]`` box.
         data: optional pytree passed to the objective.
         config: :class:`CTSConfig`.
+        budget: evaluation budget, overriding ``config.max_evals`` (may be traced).
 
     Returns:
         Final :class:`ColonyState` and stacked :class:`Info` (``[n_iter]``).
     """
 
+    budget = config.max_evals if budget is None else budget
+
     def _step(state, k, t):
         return step(state, k, t, objective=objective, lower=lower, upper=upper, data=data,
-                    config=config)
+                    config=config, budget=budget)
 
     return colony.run_colony(_step, key, objective, lower, upper, data, config.colony_size,
                              config.n_iter)

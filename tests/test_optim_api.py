@@ -1,0 +1,218 @@
+"""Registry-wide properties of the optimisers (SPEC §6, issue #4).
+
+Every test loops over ``uah_jax.optim.ALGORITHMS`` with one tiny shared config, so each
+algorithm compiles once for ``solve`` and once for ``solve_many``.
+"""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from uah_jax import optim
+from uah_jax.optim import testfns
+
+NAMES = sorted(optim.ALGORITHMS)
+D = 5
+SN = 10
+ITERS = 12
+STEPS = 8  # refinement steps for the "+refine" entries
+LOWER = -5.0 * jnp.ones(D)
+UPPER = 5.0 * jnp.ones(D)
+SHIFT = jnp.asarray([1.5, -2.0, 0.7, 2.5, -1.0])
+
+TRACES = {"n": 0}
+
+
+def counted_sphere(x, shift):
+    """Shifted sphere that counts how often it is traced (Python side effect)."""
+    TRACES["n"] += 1
+    return jnp.sum((x - shift) ** 2)
+
+
+def config(name):
+    cfg = dict(colony_size=SN, max_iter=ITERS)
+    if name.endswith("+refine"):
+        cfg["refine_steps"] = STEPS
+    return cfg
+
+
+def run(name, key, shift=SHIFT, **extra):
+    return optim.solve(name, key, counted_sphere, LOWER, UPPER, data=shift,
+                       **config(name), **extra)
+
+
+def n_hist(name):
+    return ITERS + (STEPS if name.endswith("+refine") else 0)
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_shapes_and_finite(name, key):
+    r = run(name, key)
+    assert r.best_x.shape == (D,)
+    assert r.best_f.shape == ()
+    assert r.history.shape == (n_hist(name),)
+    assert r.info.best_f.shape == (ITERS,)
+    assert r.n_evals.dtype == jnp.int32 and r.converged_at.dtype == jnp.int32
+    assert np.all(np.isfinite(np.asarray(r.history)))
+    assert np.all(np.asarray(r.best_x) >= -5.0) and np.all(np.asarray(r.best_x) <= 5.0)
+    np.testing.assert_allclose(float(r.best_f), float(testfns.sphere(r.best_x, SHIFT)),
+                               rtol=1e-6)
+    assert float(r.best_f) == float(r.history[-1])
+    assert 1 <= int(r.converged_at) <= n_hist(name)
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_deterministic_and_key_dependent(name, key):
+    a, b = run(name, key), run(name, key)
+    for x, y in zip(jax.tree_util.tree_leaves(a), jax.tree_util.tree_leaves(b), strict=True):
+        np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
+    c = run(name, jax.random.key(1))
+    assert not np.array_equal(np.asarray(a.best_x), np.asarray(c.best_x))
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_best_so_far_never_increases(name, key):
+    h = np.asarray(run(name, key).history)
+    assert np.all(np.diff(h) <= 0)
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_evaluation_count_is_analytic(name, key):
+    """init SN + 2 SN per iteration + one per fired scout (+ refinement steps)."""
+    r = run(name, key)
+    scouts = np.asarray(r.info.n_scouts)
+    assert np.all(scouts >= 0) and np.all(scouts <= SN)
+    if optim.ALGORITHMS[name].family == "abc":
+        assert np.all(scouts <= 1)  # canonical ABC: at most one scout per iteration
+    expected = SN + ITERS * 2 * SN + int(scouts.sum())
+    per_iter = np.diff(np.concatenate([[SN], np.asarray(r.info.n_evals)]))
+    np.testing.assert_array_equal(per_iter, 2 * SN + scouts)
+    refine = STEPS if name.endswith("+refine") else 0
+    assert int(r.n_evals) == expected + refine
+    assert int(r.n_grads) == refine
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_max_evals_respected_exactly(name, key):
+    """The budget is a traced argument: no new compile, exact count, frozen colony."""
+    budget = 173  # the config's 12 iterations would spend 250 + scouts
+    r = run(name, key, max_evals=budget)
+    assert int(r.n_evals) == budget
+    assert np.all(np.asarray(r.info.n_evals) <= budget)
+    spent = np.asarray(r.info.n_evals)
+    first = int(np.argmax(spent == spent[-1]))
+    assert first < ITERS - 1
+    assert np.all(np.diff(np.asarray(r.info.best_f)[first:]) == 0)
+    refine = STEPS if name.endswith("+refine") else 0
+    assert int(r.info.n_evals[-1]) == budget - refine
+
+
+@pytest.mark.parametrize("name", ["abc", "cts-abc+refine"])
+def test_max_evals_sets_scan_length(name, key):
+    budget = 211
+    cfg = dict(colony_size=SN, max_evals=budget)
+    refine = STEPS if name.endswith("+refine") else 0
+    if refine:
+        cfg["refine_steps"] = STEPS
+    r = optim.solve(name, key, counted_sphere, LOWER, UPPER, data=SHIFT, **cfg)
+    assert int(r.n_evals) == budget
+    # ceil((budget - refine - SN) / (2 SN)) iterations: the fewest that can spend it.
+    assert r.info.n_evals.shape == (-(-(budget - refine - SN) // (2 * SN)),)
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_solve_many_matches_loop(name, key):
+    keys = jax.random.split(key, 3)
+    many = optim.solve_many(name, keys, counted_sphere, LOWER, UPPER, data=SHIFT,
+                            **config(name))
+    assert many.best_x.shape == (3, D) and many.history.shape == (3, n_hist(name))
+    assert many.info.n_scouts.shape == (3, ITERS)
+    for i in range(3):
+        one = run(name, keys[i])
+        # XLA may vectorise a batch differently: compare early history, float32 tolerance.
+        np.testing.assert_allclose(np.asarray(many.history[i, :3]), np.asarray(one.history[:3]),
+                                   rtol=1e-4, atol=1e-6)
+    again = optim.solve_many(name, keys, counted_sphere, LOWER, UPPER, data=SHIFT,
+                             **config(name))
+    np.testing.assert_array_equal(np.asarray(many.history), np.asarray(again.history))
+
+
+@pytest.mark.parametrize("name", ["abc", "cts-abc-anchored+refine"])
+def test_new_data_does_not_recompile(name, key):
+    cfg = config(name)
+    optim.solve(name, key, counted_sphere, LOWER, UPPER, data=SHIFT, **cfg)
+    traced = TRACES["n"]
+    assert traced > 0
+    r = optim.solve(name, key, counted_sphere, LOWER, UPPER, data=SHIFT + 0.5, **cfg)
+    optim.solve(name, jax.random.key(7), counted_sphere, LOWER, UPPER, data=-SHIFT, **cfg)
+    assert TRACES["n"] == traced
+    assert float(r.best_f) == pytest.approx(float(testfns.sphere(r.best_x, SHIFT + 0.5)),
+                                            rel=1e-5)
+    keys = jax.random.split(key, 3)
+    optim.solve_many(name, keys, counted_sphere, LOWER, UPPER, data=SHIFT, **cfg)
+    traced = TRACES["n"]
+    optim.solve_many(name, keys, counted_sphere, LOWER, UPPER, data=2 * SHIFT, **cfg)
+    assert TRACES["n"] == traced
+
+
+def nan_objective(x):
+    return jnp.where(x[0] > 0, jnp.nan, jnp.sum(x**2))
+
+
+@pytest.mark.parametrize("name", ["cts-abc-anchored"])
+def test_nan_cost_is_never_selected(name, key):
+    r = optim.solve(name, key, nan_objective, LOWER, UPPER, colony_size=SN, max_iter=ITERS)
+    assert np.isfinite(float(r.best_f)) and float(r.best_x[0]) <= 0
+
+
+def test_converged_at():
+    h = jnp.asarray([10.0, 5.0, 1.0005, 1.0002, 1.0])
+    assert int(optim.converged_at(h, rtol=1e-3)) == 3
+    assert int(optim.converged_at(h, rtol=0.0, atol=0.0)) == 5
+    assert int(optim.converged_at(jnp.full((4,), jnp.inf))) == 1
+    np.testing.assert_array_equal(np.asarray(optim.converged_at(jnp.stack([h, h]))), [3, 3])
+
+
+def test_registry_names():
+    assert set(optim.ALGORITHMS) == {
+        "abc", "cts-abc", "cts-abc-anchored",
+        "abc+refine", "cts-abc+refine", "cts-abc-anchored+refine",
+    }
+    assert optim.ALGORITHMS["cts-abc"].variant == "paper"
+    assert optim.ALGORITHMS["cts-abc-anchored"].variant == "anchored"
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "exc", "match"),
+    [
+        (dict(name="pso"), ValueError, r"`name` \(='pso'\)"),
+        (dict(colony_size=1), ValueError, r"`colony_size` \(=1\)"),
+        (dict(max_iter=0), ValueError, r"`max_iter` \(=0\)"),
+        (dict(max_evals=5), ValueError, r"`max_evals` \(=5\)"),
+        (dict(tau1=0.5), TypeError, r"unknown config"),
+        (dict(name="cts-abc", m=10), ValueError, r"`m` \(=10\)"),
+        (dict(lower=UPPER), ValueError, r"`lower` must be < `upper`"),
+        (dict(lower=-jnp.ones(D + 1)), ValueError, r"same length"),
+        (dict(lower=jnp.full(D, -jnp.inf)), ValueError, r"finite"),
+        (dict(key=jnp.zeros(3)), TypeError, r"`key` must be a typed key"),
+    ],
+)
+def test_errors(kwargs, exc, match):
+    args = dict(name="abc", key=jax.random.key(0), objective=testfns.sphere, lower=LOWER,
+                upper=UPPER, colony_size=SN, max_iter=ITERS)
+    args.update(kwargs)
+    with pytest.raises(exc, match=match):
+        optim.solve(**args)
+
+
+def test_objective_must_return_scalar(key):
+    with pytest.raises(ValueError, match="must return a scalar"):
+        optim.solve("abc", key, lambda x: x, LOWER, UPPER, colony_size=SN, max_iter=2)
+
+
+def test_raw_uint32_keys_accepted():
+    r = optim.solve("abc", jax.random.PRNGKey(0), counted_sphere, LOWER, UPPER, data=SHIFT,
+                    **config("abc"))
+    t = run("abc", jax.random.wrap_key_data(jax.random.PRNGKey(0)))
+    np.testing.assert_array_equal(np.asarray(r.history), np.asarray(t.history))
