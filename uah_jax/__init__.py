@@ -1,6 +1,6 @@
 """uah_jax: ground-threat-prediction path planning for an unmanned autonomous helicopter."""
 
-from uah_jax import scenarios
+from uah_jax import optim, scenarios
 from uah_jax.cost import (
     CostTerms,
     Problem,
@@ -26,7 +26,7 @@ from uah_jax.threats import StaticField, ThreatField, static_field
 __version__ = "0.1.0"
 
 __all__ = [
-    "scenarios", "Scenario", "Threat", "UAHParams", "CostParams", "MotionParams",
+    "optim", "scenarios", "Scenario", "Threat", "UAHParams", "CostParams", "MotionParams",
     "MotionTable", "TerrainSpec", "Terrain", "StaticField", "ThreatField", "static_field",
     "Problem", "make_problem", "decode", "CostTerms", "cost_terms", "path_cost",
     "smooth_cost_terms", "smooth_path_cost",
