@@ -1,0 +1,314 @@
+"""One step of the stochastic ground-threat motion model (paper sec. 3.2.1–3.2.2; SPEC §3).
+
+A threat's state is its position (x, y) km, its compass heading index h in 0..7
+(multiples of 45°, counter-clockwise from +x) and its speed v km/h. One step of length
+``dt`` hours:
+
+1. **Candidates** k in (-2, -1, 0, +1, +2): headings (h + k) mod 8, i.e. straight,
+   ±45°, ±90° (alpha_2 = 2 alpha_1, Fig. 4). For each, the signed terrain slope theta_k
+   of the ground line over one look-ahead step ``L = max(v dt, lookahead_km)``.
+2. **Keep-heading probability** p = Pi_i · Pi_v · Pi_t (eq. 3): Pi_i is the intention
+   factor C_1 or C_2 (Table 1), Pi_v = tau_1 if v >= v_mean else tau_2 (eqs. 6–8), and
+   Pi_t the terrain factor of the *straight-ahead* candidate (eqs. 10, 11): with
+   ``frac = |theta_0| / sum_k |theta_k|`` over the five candidates,
+
+   ============  ======================  ======================
+   |theta_0|     intention 1 (eq. 10)    intention 2 (eq. 11)
+   ============  ======================  ======================
+   <= flat       zeta                    1 - zeta
+   <= max slope  (1 - zeta)(1 - frac)    zeta (1 - frac)
+   > max slope   0                       0
+   ============  ======================  ======================
+
+   "flat" is ``|theta| <= flat_deg`` (0.5° by default; the paper's ``|theta| = 0``
+   never holds on a real height map). Reading: eqs. 10–11 give Pi_t for the candidate
+   the threat is *keeping*, so only theta_0 enters p; the other candidates' slopes
+   enter through the denominator and through slope blocking below.
+3. **Turn probabilities** (eq. 2): (1 - p)/3 for ±45°, (1 - p)/6 for ±90°.
+4. **Slope blocking** (extension, ``slope_block``, on by default): a candidate with
+   ``|theta_k| > max slope`` gets probability 0 and the rest are renormalised; if all five
+   are blocked the threat stays where it is, heading and speed unchanged.
+5. **Roulette** (eq. 12): one uniform u in [0, 1) against the cumulative probabilities
+   in the order k = -2, -1, 0, +1, +2.
+6. **Position** (eq. 16, typo ``y = x + ...`` fixed): ``x += v cos(h' pi/4) dt``,
+   ``y += v sin(h' pi/4) dt`` with the *previous* speed v (eq. 16's ``v_t``) and the new
+   heading h'; z is the terrain height. A step that would leave the map is replaced by
+   staying in place and turning 180° (h' + 4).
+7. **Speed** (eqs. 13–16): a turn of k·45° sets ``v' = v (1 - |k| pi/4 / pi)`` (the
+   paper's "reduced according to the turning angle", SPEC §3); a straight step with
+   ``v < v_mean`` accelerates, ``v' = v + Gamma (v_mean - v)`` (eq. 14) with
+   ``Gamma = Xi_i Xi_t`` (eq. 15), ``Xi_i = min(t_next / T, 1) (1 - Pi_i)`` and
+   ``Xi_t = (pi - atan(dh_km / (v dt))) / pi`` (eq. 16) using the previous speed v
+   (eq. 16 is circular as printed) and the height change of the step actually taken;
+   otherwise ``v' = v`` (eq. 13). Speed is clipped to ``[0, 2 v_mean]``. Here
+   ``t_next = t + dt`` is the time at the end of the step (the paper's "current update
+   step" t counts from 1) and T is ``params.t_total`` (the paper's "total simulation
+   steps"; t/T is the same ratio in hours). A threat that turns back at the map edge
+   keeps the speed of its chosen candidate.
+
+Everything is a pure function of ``(key, state, params, terrain, t)``: one step jits, a
+trajectory is a ``lax.scan`` and particles/threats are ``vmap`` (see
+:mod:`uah_jax.threats.forecast`).
+
+References: Wang et al., eqs. 2–16, Tables 1 and 3.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from uah_jax.scenario import MotionParams, Scenario, Threat
+from uah_jax.terrain import Terrain
+
+__all__ = [
+    "ThreatState", "StepParams", "StepInfo", "step", "step_with_uniform", "step_params",
+    "initial_states", "TURNS",
+]
+
+#: The candidate turns k (in units of 45°), in the roulette order of eq. 12.
+TURNS = (-2, -1, 0, 1, 2)
+_TURNS = np.asarray(TURNS, np.int32)
+
+
+class ThreatState(NamedTuple):
+    """Kinematic state of one threat (or of a batch: any common shape).
+
+    Attributes:
+        x, y: position, km.
+        heading: int32 compass index 0..7 (heading = index · 45°, counter-clockwise from +x).
+        speed: km/h.
+    """
+
+    x: jnp.ndarray
+    y: jnp.ndarray
+    heading: jnp.ndarray
+    speed: jnp.ndarray
+
+
+class StepParams(NamedTuple):
+    """Dynamic per-threat parameters of :func:`step` (arrays, so sweeps can ``vmap``).
+
+    Build with :func:`step_params`. All fields are scalars for one threat (or share a
+    leading batch shape).
+
+    Attributes:
+        pi_i: intention factor Pi_i = C_1 or C_2 of the threat's type (Table 1).
+        intention: int32, 1 or 2 (selects eq. 10 or eq. 11).
+        tau1, tau2: speed factors (eqs. 6–8).
+        zeta: terrain factor (eqs. 10, 11).
+        max_slope: maximum climbing angle, rad.
+        mean_speed: v_mean, km/h.
+        dt: step length, h.
+        t_total: T of eq. 16's Xi_i, h (end of the simulated horizon).
+        flat: flat-terrain threshold, rad (0.5° by default).
+        lookahead_km: minimal look-ahead length for the slopes, km.
+        slope_block: bool; block candidates steeper than ``max_slope`` (extension).
+        mobile: bool; ``False`` holds the threat where it is (a static threat).
+    """
+
+    pi_i: jnp.ndarray
+    intention: jnp.ndarray
+    tau1: jnp.ndarray
+    tau2: jnp.ndarray
+    zeta: jnp.ndarray
+    max_slope: jnp.ndarray
+    mean_speed: jnp.ndarray
+    dt: jnp.ndarray
+    t_total: jnp.ndarray
+    flat: jnp.ndarray
+    lookahead_km: jnp.ndarray
+    slope_block: jnp.ndarray
+    mobile: jnp.ndarray
+
+
+class StepInfo(NamedTuple):
+    """Diagnostics of one step.
+
+    Attributes:
+        turn: int32 chosen turn k in -2..2 (0 when all candidates were blocked).
+        probs: ``[5]`` candidate probabilities after blocking/renormalisation (order of
+            :data:`TURNS`); all zero when every candidate was blocked.
+        p: keep-heading probability of eq. 3 (before blocking).
+        slopes: ``[5]`` signed candidate slopes theta_k, rad.
+        bounced: bool; the step would have left the map (stayed, turned 180°).
+    """
+
+    turn: jnp.ndarray
+    probs: jnp.ndarray
+    p: jnp.ndarray
+    slopes: jnp.ndarray
+    bounced: jnp.ndarray
+
+
+def step_params(motion: MotionParams, intention: int, *, dt: float, t_total: float,
+                flat_deg: float = 0.5, lookahead_km: float = 0.0, slope_block: bool = True,
+                mobile: bool = True) -> StepParams:
+    """:class:`StepParams` of one threat from its type's Table 3 row.
+
+    Args:
+        motion: the type's :class:`~uah_jax.scenario.MotionParams`
+            (e.g. ``scenario.motion["radar"]``).
+        intention: 1 or 2.
+        dt: step length, h (> 0).
+        t_total: horizon T for Xi_i (eq. 16), h (> 0).
+        flat_deg: |slope| at or below which terrain counts as flat, degrees.
+        lookahead_km: minimal look-ahead for the candidate slopes, km (the look-ahead is
+            ``max(v dt, lookahead_km)``; use the terrain cell so a slow threat still
+            sees the terrain at the grid's resolution).
+        slope_block: block candidates steeper than the type's max slope (extension).
+        mobile: ``False`` makes :func:`step` the identity (a static threat).
+
+    Raises:
+        ValueError: for a bad ``intention``, ``dt``, ``t_total``, ``flat_deg`` or
+            ``lookahead_km``.
+    """
+    if intention not in (1, 2) or isinstance(intention, bool):
+        raise ValueError(f"`intention` (={intention!r}) must be 1 or 2")
+    for name, v, lo in (("dt", dt, 0.0), ("t_total", t_total, 0.0)):
+        if not (math.isfinite(v) and v > lo):
+            raise ValueError(f"`{name}` (={v!r}) must be a finite number > 0")
+    if not (math.isfinite(flat_deg) and 0 <= flat_deg < motion.max_slope_deg):
+        raise ValueError(f"`flat_deg` (={flat_deg!r}) must be in [0, max_slope_deg="
+                         f"{motion.max_slope_deg})")
+    if not (math.isfinite(lookahead_km) and lookahead_km >= 0):
+        raise ValueError(f"`lookahead_km` (={lookahead_km!r}) must be >= 0")
+    f = lambda v: jnp.asarray(v, jnp.float32)  # noqa: E731
+    return StepParams(
+        pi_i=f(motion.c1 if intention == 1 else motion.c2),
+        intention=jnp.asarray(intention, jnp.int32), tau1=f(motion.tau1),
+        tau2=f(motion.tau2), zeta=f(motion.zeta), max_slope=f(math.radians(motion.max_slope_deg)),
+        mean_speed=f(motion.mean_speed_kmh), dt=f(dt), t_total=f(t_total),
+        flat=f(math.radians(flat_deg)), lookahead_km=f(lookahead_km),
+        slope_block=jnp.asarray(bool(slope_block)), mobile=jnp.asarray(bool(mobile)))
+
+
+def initial_states(scenario: Scenario, pad_to: int | None = None) -> ThreatState:
+    """The scenario's threats as a batched :class:`ThreatState` ``[K]``.
+
+    A threat's ``speed_kmh=None`` becomes its type's mean speed; padded slots (``pad_to``)
+    sit at the map's lower-left corner with speed 0.
+
+    Raises:
+        ValueError: if ``pad_to`` is smaller than the number of threats.
+    """
+    threats = scenario.threats
+    size = len(threats) if pad_to is None else int(pad_to)
+    if size < len(threats):
+        raise ValueError(f"`pad_to` (={pad_to}) must be >= the number of threats "
+                         f"({len(threats)})")
+    x = np.full(size, scenario.bounds[0], np.float32)
+    y = np.full(size, scenario.bounds[2], np.float32)
+    h = np.zeros(size, np.int32)
+    v = np.zeros(size, np.float32)
+    for i, t in enumerate(threats):
+        x[i], y[i] = t.x, t.y
+        h[i] = int(round(t.heading_deg / 45.0)) % 8
+        v[i] = _initial_speed(scenario, t)
+    return ThreatState(jnp.asarray(x), jnp.asarray(y), jnp.asarray(h), jnp.asarray(v))
+
+
+def _initial_speed(scenario: Scenario, t: Threat) -> float:
+    return scenario.motion[t.kind].mean_speed_kmh if t.speed_kmh is None else t.speed_kmh
+
+
+def _terrain_factor(abs0, sum_abs, params: StepParams):
+    """Pi_t of the straight-ahead candidate (eqs. 10, 11)."""
+    frac = abs0 / jnp.where(sum_abs > 0, sum_abs, 1.0)
+    zeta = params.zeta
+    one = params.intention == 1
+    flat_val = jnp.where(one, zeta, 1.0 - zeta)
+    slope_val = jnp.where(one, 1.0 - zeta, zeta) * (1.0 - frac)
+    return jnp.where(abs0 <= params.flat, flat_val,
+                     jnp.where(abs0 <= params.max_slope, slope_val, 0.0))
+
+
+def step_with_uniform(u, state: ThreatState, params: StepParams, terrain: Terrain, t):
+    """:func:`step` with its one uniform draw ``u`` in [0, 1) given (for batched RNG).
+
+    Returns:
+        ``(new_state, info)``: a :class:`ThreatState` and a :class:`StepInfo`.
+    """
+    x, y, h, v = state
+    f32 = jnp.float32
+    turns = jnp.asarray(_TURNS)
+    cand = jnp.mod(h + turns, 8)  # [5]
+    ang = cand.astype(f32) * (math.pi / 4)
+    look = jnp.maximum(v * params.dt, params.lookahead_km)
+    cx, sx = jnp.cos(ang), jnp.sin(ang)
+    slopes = terrain.slope_between(x, y, x + look * cx, y + look * sx)  # [5] rad
+    absl = jnp.abs(slopes)
+    pi_t = _terrain_factor(absl[2], jnp.sum(absl), params)
+    pi_v = jnp.where(v >= params.mean_speed, params.tau1, params.tau2)
+    p = params.pi_i * pi_v * pi_t
+    q = 1.0 - p
+    raw = jnp.stack([q / 6.0, q / 3.0, p, q / 3.0, q / 6.0])
+    allowed = jnp.logical_or(~params.slope_block, absl <= params.max_slope)
+    w = jnp.where(allowed, raw, 0.0)
+    cum = jnp.cumsum(w)
+    total = cum[-1]
+    stuck = total <= 0
+    cum_n = cum / jnp.where(stuck, 1.0, total)
+    idx = jnp.minimum(jnp.sum((cum_n <= u).astype(jnp.int32)), 4)
+    probs = jnp.where(stuck, 0.0, w / jnp.where(stuck, 1.0, total))
+    turn = jnp.where(stuck, 0, turns[idx])
+    h_new = jnp.mod(h + turn, 8)
+    a_new = h_new.astype(f32) * (math.pi / 4)
+    nx = x + v * jnp.cos(a_new) * params.dt
+    ny = y + v * jnp.sin(a_new) * params.dt
+    hh, ww = terrain.heights.shape
+    x_max = terrain.x_min + (ww - 1) * terrain.cell_km
+    y_max = terrain.y_min + (hh - 1) * terrain.cell_km
+    outside = (nx < terrain.x_min) | (nx > x_max) | (ny < terrain.y_min) | (ny > y_max)
+    bounce = outside & ~stuck
+    nx = jnp.where(outside | stuck, x, nx)
+    ny = jnp.where(outside | stuck, y, ny)
+    h_new = jnp.where(bounce, jnp.mod(h_new + 4, 8), h_new)
+    # Speed (eqs. 13–16).
+    dh_km = (terrain.height(nx, ny) - terrain.height(x, y)) * 1e-3
+    xi_t = (math.pi - jnp.arctan2(dh_km, v * params.dt)) / math.pi
+    frac_t = jnp.minimum((t + params.dt) / params.t_total, 1.0)
+    xi_i = frac_t * (1.0 - params.pi_i)
+    accel = v + xi_i * xi_t * (params.mean_speed - v)
+    straight = turn == 0
+    v_new = jnp.where(straight, jnp.where(v < params.mean_speed, accel, v),
+                      v * (1.0 - jnp.abs(turn).astype(f32) / 4.0))
+    v_new = jnp.where(stuck, v, jnp.clip(v_new, 0.0, 2.0 * params.mean_speed))
+    new = ThreatState(nx, ny, h_new.astype(jnp.int32), v_new.astype(f32))
+    mob = params.mobile
+    new = jax.tree.map(lambda a, b: jnp.where(mob, a, b), new, state)
+    info = StepInfo(jnp.where(mob, turn, 0).astype(jnp.int32), probs, p, slopes,
+                    bounce & mob)
+    return new, info
+
+
+def step(key, state: ThreatState, params: StepParams, terrain: Terrain, t):
+    """One motion step of one threat (SPEC §3; see the module docstring for every rule).
+
+    Args:
+        key: a typed PRNG key (``jax.random.key``); one uniform is drawn (eq. 12).
+        state: the threat's :class:`ThreatState` (scalars).
+        params: its :class:`StepParams` (from :func:`step_params`).
+        terrain: the :class:`~uah_jax.Terrain`; the map is the terrain's node rectangle.
+        t: time (h) at the start of the step (for Xi_i of eq. 16).
+
+    Returns:
+        ``(new_state, info)``: the :class:`ThreatState` after ``params.dt`` hours and a
+        :class:`StepInfo`. ``vmap`` over keys/states/params for many particles.
+
+    Examples:
+        >>> import jax, uah_jax
+        >>> from uah_jax.threats import motion
+        >>> sc = uah_jax.scenarios.map1()
+        >>> s0 = jax.tree.map(lambda a: a[0], motion.initial_states(sc))
+        >>> prm = motion.step_params(sc.motion["radar"], 1, dt=1 / 30, t_total=2.0)
+        >>> s1, info = motion.step(jax.random.key(0), s0, prm, sc.terrain_model(), 0.0)
+
+    References: eqs. 2–16 of the paper; SPEC §3.
+    """
+    u = jax.random.uniform(key, (), jnp.float32)
+    return step_with_uniform(u, state, params, terrain, t)
