@@ -1,6 +1,25 @@
-"""Ground threats: fields the cost consumes (and, with the forecast issue, motion and
-Monte Carlo forecasts)."""
+"""Ground threats: the motion model, Monte Carlo forecasts, no-fly zones, distance fields,
+and the fields the cost consumes (static and gridded)."""
 
+from uah_jax.threats.diffusion import diffuse, diffusion_kernel
+from uah_jax.threats.distance import distance_transform, distance_transform_full
 from uah_jax.threats.field import StaticField, ThreatField, static_field
+from uah_jax.threats.forecast import Forecast, ForecastConfig, default_horizon, forecast
+from uah_jax.threats.grid_field import GridField
+from uah_jax.threats.motion import (
+    StepInfo,
+    StepParams,
+    ThreatState,
+    initial_states,
+    step,
+    step_params,
+)
+from uah_jax.threats.zones import hdr_threshold, no_fly_zones, zone_boundary
 
-__all__ = ["StaticField", "ThreatField", "static_field"]
+__all__ = [
+    "StaticField", "ThreatField", "static_field",
+    "ThreatState", "StepParams", "StepInfo", "step", "step_params", "initial_states",
+    "Forecast", "ForecastConfig", "forecast", "default_horizon", "GridField",
+    "diffusion_kernel", "diffuse", "hdr_threshold", "no_fly_zones", "zone_boundary",
+    "distance_transform", "distance_transform_full",
+]

@@ -1,0 +1,350 @@
+"""Forecast pipeline: diffusion, zones, distance transforms, the gridded field and the cost."""
+
+import importlib
+import math
+import warnings
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from scipy import ndimage
+from scipy.signal import convolve2d
+
+import uah_jax
+from uah_jax.scenario import MotionParams, MotionTable, Scenario, TerrainSpec, Threat
+from uah_jax.threats.diffusion import diffuse, diffusion_kernel
+from uah_jax.threats.distance import (
+    distance_transform,
+    distance_transform_full,
+    zone_distance_table,
+)
+from uah_jax.threats.grid_field import FAR_KM
+from uah_jax.threats.zones import no_fly_zones, zone_boundary
+
+# The package re-exports the function `forecast`, which shadows the module's name.
+fmod = importlib.import_module("uah_jax.threats.forecast")
+
+# -- distance transform --------------------------------------------------------------
+
+
+@pytest.mark.parametrize("shape", [(1, 1), (5, 7), (31, 17), (3, 40), (64, 64)])
+@pytest.mark.parametrize("density", [0.0, 0.01, 0.2, 1.0])
+def test_distance_transform_matches_scipy(shape, density):
+    rng = np.random.default_rng(hash((shape, density)) % 2**32)
+    mask = rng.random(shape) < density
+    got = np.asarray(distance_transform(mask, 2.0))
+    if not mask.any():
+        assert np.all(np.isinf(got))  # empty zone: nothing to be near
+        return
+    ref = ndimage.distance_transform_edt(~mask) * 2.0
+    np.testing.assert_allclose(got, ref, rtol=1e-6, atol=1e-5)
+
+
+def test_distance_transform_batched_and_windowed():
+    rng = np.random.default_rng(3)
+    masks = np.zeros((4, 40, 30), bool)
+    for m in masks:
+        r0 = rng.integers(0, 30)
+        m[r0:r0 + 10] = rng.random((10, 30)) < 0.05  # rows span <= 10
+    got = distance_transform_full(masks, 1.0, window=12)
+    ref = np.stack([ndimage.distance_transform_edt(~m) if m.any() else np.full(m.shape, np.inf)
+                    for m in masks])
+    assert bool(np.all(np.asarray(got.exact)))
+    np.testing.assert_allclose(np.asarray(got.distance), ref, rtol=1e-6, atol=1e-5)
+    with pytest.raises(ValueError, match="window"):
+        distance_transform(masks, 1.0, window=0)
+
+
+def test_zone_distance_table_matches_scipy_on_full_grid():
+    rng = np.random.default_rng(5)
+    h, w, c, n = 57, 63, 20, 6
+    heights = rng.uniform(0, 900, (h, w)).astype(np.float32)
+    zones = np.zeros((n, c, c), bool)
+    yy, xx = np.mgrid[:c, :c]
+    for z in zones[:-1]:
+        cy, cx, r = rng.integers(6, 14), rng.integers(6, 14), rng.integers(1, 6)
+        z[:] = ((yy - cy) / 1.5) ** 2 + (xx - cx) ** 2 <= r * r
+    origin = np.stack([rng.integers(0, h - c, n), rng.integers(0, w - c, n)], -1)
+    dist, hgt, exact = zone_distance_table(jnp.asarray(zones), jnp.asarray(origin, jnp.int32),
+                                           (h, w), 2.0, heights, rows=16)
+    dist, hgt = np.asarray(dist), np.asarray(hgt)
+    assert bool(np.all(np.asarray(exact)))
+    for i in range(n - 1):
+        full = np.zeros((h, w), bool)
+        full[origin[i, 0]:origin[i, 0] + c, origin[i, 1]:origin[i, 1] + c] = zones[i]
+        ref = ndimage.distance_transform_edt(~full) * 2.0
+        np.testing.assert_allclose(dist[:, :, i], ref, rtol=1e-6, atol=1e-5)
+        # The height is that of *a* nearest zone node (ties may pick another one).
+        zi, zj = np.nonzero(full)
+        for (a, b) in rng.integers(0, [h, w], (25, 2)):
+            d2 = (zi - a) ** 2 + (zj - b) ** 2
+            cand = heights[zi[d2 == d2.min()], zj[d2 == d2.min()]]
+            assert np.min(np.abs(cand - hgt[a, b, i])) <= 0.051
+    assert np.all(np.isinf(dist[:, :, -1]))  # empty crop
+    assert np.all(hgt[:, :, -1] == 0)
+
+
+# -- diffusion ----------------------------------------------------------------------
+
+
+def test_kernel_formula_and_normalisation():
+    raw = diffusion_kernel(1.0, mu=0.0, sigma=2.0, normalize=False)
+    assert raw.shape == (13, 13)
+    assert raw[6, 6] == pytest.approx(1 / (math.sqrt(2 * math.pi) * 2.0), rel=1e-6)
+    assert raw[6, 9] == pytest.approx(math.exp(-9 / 8) / (math.sqrt(2 * math.pi) * 2), rel=1e-6)
+    assert raw[0, 0] == 0.0  # l = 6 sqrt(2) > 3 sigma: truncated
+    k = diffusion_kernel(1.0, mu=1.0, sigma=2.0)
+    assert k.sum() == pytest.approx(1.0, rel=1e-6)
+    assert diffusion_kernel(2.0, sigma=0.0).shape == (1, 1)
+    with pytest.raises(ValueError, match="sigma"):
+        diffusion_kernel(1.0, sigma=-1.0)
+
+
+def test_diffuse_matches_convolve2d_and_keeps_mass():
+    rng = np.random.default_rng(0)
+    x = rng.random((3, 20, 17)).astype(np.float32)
+    k = rng.random((5, 5)).astype(np.float32)
+    got = np.asarray(diffuse(x, k, normalize=False))
+    ref = np.stack([convolve2d(a, k, mode="same") for a in x])
+    np.testing.assert_allclose(got, ref, rtol=1e-5, atol=1e-5)
+    occ = np.zeros((2, 30, 30), np.float32)
+    occ[0, 0, 0] = 1.0  # at the corner: the kernel spills off the map
+    occ[1, 10:12, 14] = 0.5
+    out = np.asarray(diffuse(occ, diffusion_kernel(1.0, sigma=2.0)))
+    assert out.min() >= 0.0
+    np.testing.assert_allclose(out.sum(axis=(1, 2)), 1.0, rtol=1e-5)
+
+
+# -- zones ----------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("coverage", [0.5, 0.95, 1.0])
+def test_zone_is_minimal_highest_density_region(coverage):
+    rng = np.random.default_rng(int(coverage * 100))
+    p = rng.gamma(0.3, size=(5, 23, 19)).astype(np.float32)
+    p[:, :3] = 0.0
+    p /= p.sum(axis=(1, 2), keepdims=True)
+    zones, tau = no_fly_zones(jnp.asarray(p), coverage)
+    zones = np.asarray(zones)
+    for z, pi in zip(zones, p.astype(np.float64)):
+        mass = pi[z].sum()
+        assert mass >= coverage * pi.sum() - 1e-6
+        assert not np.any(z & (pi == 0))
+        lowest = pi[z].min()
+        assert mass - lowest < coverage * pi.sum() + 1e-6
+        if coverage == 1.0:
+            continue  # float32 sums: cells below the total's resolution may be left out
+        # Same set as a sort-based reference.
+        order = np.sort(pi.ravel())[::-1]
+        k = int(np.searchsorted(np.cumsum(order), coverage * pi.sum() - 1e-7)) + 1
+        assert z.sum() == pytest.approx(k, abs=1)
+
+
+def test_zone_boundary():
+    z = np.zeros((7, 7), bool)
+    z[1:6, 1:6] = True
+    b = np.asarray(zone_boundary(z))
+    assert b.sum() == 16 and not b[3, 3] and b[1, 3]
+    full = np.ones((3, 3), bool)
+    assert np.asarray(zone_boundary(full)).sum() == 8  # map edge counts as outside
+
+
+# -- forecast --------------------------------------------------------------------------
+
+OPTS = dict(particles=64)
+
+
+@pytest.fixture(scope="module")
+def map1():
+    return uah_jax.scenarios.map1()
+
+
+@pytest.fixture(scope="module")
+def fc1(map1):
+    return uah_jax.threats.forecast(jax.random.key(0), map1, horizon_h=0.5, **OPTS)
+
+
+def test_forecast_shapes_and_probabilities(fc1, map1):
+    k, s = len(map1.threats), 16  # 0.5 h / 2 min + 1
+    h, w = map1.grid_shape
+    assert fc1.times.shape == (s,)
+    np.testing.assert_allclose(np.asarray(fc1.times), np.arange(s) / 30.0, atol=1e-6)
+    for arr in (fc1.prob, fc1.occupancy, fc1.zones, fc1.distance, fc1.near_height):
+        assert arr.shape == (k, s, h, w)
+    occ, prob = np.asarray(fc1.occupancy), np.asarray(fc1.prob)
+    assert occ.min() >= 0 and prob.min() >= 0
+    np.testing.assert_allclose(occ.sum(axis=(2, 3)), 1.0, rtol=1e-5)
+    np.testing.assert_allclose(prob.sum(axis=(2, 3)), 1.0, rtol=1e-5)
+    zones = np.asarray(fc1.zones)
+    mass = (prob * zones).sum(axis=(2, 3))
+    assert np.all(mass >= 0.95 - 1e-5)
+    assert bool(np.all(np.asarray(fc1.fits))) and bool(np.all(np.asarray(fc1.exact)))
+    # slice 0: every particle at the observed position.
+    t0 = map1.threats[0]
+    j, i = round(t0.x / map1.cell_km), round(t0.y / map1.cell_km)
+    assert occ[0, 0, i, j] == pytest.approx(1.0)
+    # distance 0 inside the zone, > 0 outside, and equal to scipy's up to float16.
+    d = np.asarray(fc1.distance)
+    assert np.all(d[zones] == 0) and np.all(d[~zones] > 0)
+    ref = ndimage.distance_transform_edt(~zones[1, -1]) * map1.cell_km
+    np.testing.assert_allclose(d[1, -1], ref, rtol=2e-3, atol=1e-3)
+
+
+def test_forecast_deterministic_and_no_recompilation(fc1, map1):
+    before = fmod._pipeline_jit._cache_size()
+    again = uah_jax.threats.forecast(jax.random.key(0), map1, horizon_h=0.5, **OPTS)
+    other = uah_jax.threats.forecast(jax.random.key(1), map1, horizon_h=0.5, coverage=0.9,
+                                     sigma=2.1, **OPTS)
+    states = uah_jax.threats.initial_states(map1)._replace(
+        x=jnp.asarray([30.0, 90.0, 150.0, 170.0]))
+    moved = uah_jax.threats.forecast(jax.random.key(2), map1, t0=0.25, horizon_h=0.5,
+                                     states=states, **OPTS)
+    assert fmod._pipeline_jit._cache_size() == before  # same shapes: one program
+    for a, b in zip(jax.tree.leaves(fc1), jax.tree.leaves(again)):
+        assert np.array_equal(np.asarray(a), np.asarray(b))
+    assert not np.array_equal(np.asarray(fc1.tracks.x), np.asarray(other.tracks.x))
+    np.testing.assert_allclose(np.asarray(moved.tracks.x[:, 0, 0]), [30, 90, 150, 170])
+    assert float(moved.times[0]) == pytest.approx(0.25)
+
+
+DEFAULT_MOTION = MotionTable()
+
+
+def flat_scenario(threats, motion=DEFAULT_MOTION, size=100.0, cell=1.0):
+    return Scenario(name="flat", bounds=(0.0, size, 0.0, size, 0.0, 1000.0),
+                    start=(2.0, size / 2, 500.0), target=(size - 2, size / 2, 500.0),
+                    cell_km=cell, terrain=TerrainSpec(style="flat"), threats=threats,
+                    motion=motion)
+
+
+def test_stationary_threat_reproduces_static_field(key):
+    sc = flat_scenario((Threat("missile", 40.0, 55.0, speed_kmh=0.0, radius_km=20.0),
+                        Threat("radar", 70.0, 30.0, speed_kmh=0.0, radius_km=15.0)))
+    fc = uah_jax.threats.forecast(key, sc, horizon_h=0.2, sigma=0.0, particles=16,
+                                  field_dtype="float32")
+    assert np.asarray(fc.zones)[0, -1].sum() == 1
+    grid, static = fc.field(), uah_jax.static_field(sc)
+    rng = np.random.default_rng(0)
+    x = jnp.asarray(rng.uniform(0, 100, 500), jnp.float32)
+    y = jnp.asarray(rng.uniform(0, 100, 500), jnp.float32)
+    t = jnp.asarray(rng.uniform(-0.1, 0.3, 500), jnp.float32)
+    dg, hg = grid.sample(x, y, t)
+    ds, hs = static.sample(x, y, t)
+    assert dg.shape == ds.shape == (2, 500)
+    assert float(jnp.max(jnp.abs(jnp.sqrt(dg) - jnp.sqrt(ds)))) <= sc.cell_km
+    np.testing.assert_allclose(np.asarray(hg), np.asarray(hs), atol=0.1)
+    # With the default diffusion the zone is a disc of a few km around the threat.
+    fcd = uah_jax.threats.forecast(key, sc, horizon_h=0.2, particles=16)
+    dd, _ = fcd.field().sample(x, y, t)
+    gap = np.sqrt(np.asarray(ds)) - np.sqrt(np.asarray(dd))
+    assert gap.min() >= -0.05 and gap.max() <= 3 * 2.0 + sc.cell_km
+
+
+FAST = MotionTable(gun=MotionParams(0.98, 0.97, 0.99, 0.45, 0.99, 50.0, 60.0))
+
+
+@pytest.fixture(scope="module")
+def crossing():
+    """A fast, nearly straight gun heading north across the S->T line y = 50."""
+    sc = flat_scenario((Threat("gun", 40.0, 30.0, heading_deg=90, speed_kmh=60.0,
+                               radius_km=8.0),), motion=FAST)
+    fc = uah_jax.threats.forecast(jax.random.key(3), sc, horizon_h=0.6, particles=128,
+                                  crop_cells=101, distance_rows=80)
+    return sc, fc
+
+
+def test_predicted_zone_moves_with_the_threat(crossing):
+    sc, fc = crossing
+    fld = fc.field()
+    x = jnp.asarray([40.0, 40.0, 40.0])
+    y = jnp.asarray([30.0, 50.0, 50.0])
+    t = jnp.asarray([0.0, 0.0, 20.0 / 60.0])
+    d2, _ = fld.sample(x, y, t)
+    d = np.sqrt(np.asarray(d2[0]))
+    assert d[0] == 0.0  # at t = 0 the zone is the observed position
+    assert d[1] >= 15.0  # ... 20 km south of the line
+    assert d[2] <= 3.0  # 20 min later (20 km at 60 km/h) it is on the line
+
+
+def test_cost_rises_where_and_when_the_zone_is(crossing):
+    sc, fc = crossing
+    n = 10
+    ys_line = np.full(n, 50.0)
+    zs = np.full(n, 500.0)
+    e_line = jnp.asarray(np.concatenate([ys_line, zs]), jnp.float32)
+    e_far = jnp.asarray(np.concatenate([np.full(n, 95.0), zs]), jnp.float32)
+
+    def inside_and_f2(t0, e):
+        pb = uah_jax.make_problem(sc, field=fc.field(), n_waypoints=n, t0=t0)
+        pts = uah_jax.cost.path_points(pb, e)
+        d2, _ = pb.field.sample(pts[0][:, 0], pts[0][:, 1], pts[1])
+        inside = int(jnp.sum(d2 <= pb.field.radius[:, None] ** 2))
+        return inside, float(uah_jax.cost_terms(pb, e).f2)
+
+    # The UAH (200 km/h from x = 2) reaches x = 40 after 0.19 h; the threat reaches
+    # y = 50 after ~0.33 h. Starting 0.14 h late, the path meets the predicted zone.
+    in_late, f2_late = inside_and_f2(0.14, e_line)
+    in_now, f2_now = inside_and_f2(0.0, e_line)
+    in_far_late, f2_far_late = inside_and_f2(0.14, e_far)
+    in_far_now, f2_far_now = inside_and_f2(0.0, e_far)
+    assert in_late > 0 and in_late > in_now
+    assert f2_late > 1.5 * f2_now
+    assert in_far_late == in_far_now == 0
+    assert f2_far_late == pytest.approx(f2_far_now, rel=0.5)
+    assert f2_far_late < f2_late / 3
+
+
+def test_padded_slots_are_inactive_and_far(map1):
+    fc = uah_jax.threats.forecast(jax.random.key(0), map1, horizon_h=0.1, pad_to=6, **OPTS)
+    assert fc.table.shape[3] == 6
+    assert np.asarray(fc.active).tolist() == [True] * 4 + [False] * 2
+    d = np.asarray(fc.table[..., 4:, 0], np.float32)
+    assert np.all(d == FAR_KM)
+    assert np.all(np.isinf(np.asarray(fc.distance)[4:]))
+    pb = uah_jax.make_problem(map1, field=fc.field())
+    e = 0.5 * (pb.lower + pb.upper)
+    assert np.isfinite(float(uah_jax.path_cost(pb, e)))
+
+
+@pytest.mark.parametrize("kw, match", [
+    (dict(particles=0), "particles"),
+    (dict(coverage=1.5), "coverage"),
+    (dict(sigma=-1.0), "sigma"),
+    (dict(nonsense=1), "unknown forecast option"),
+    (dict(horizon_h=-1.0), "horizon_h"),
+    (dict(distance_rows=64, crop_cells=32), "distance_rows"),
+    (dict(crop_cells=5), "crop_cells"),
+    (dict(field_dtype="int8"), "field_dtype"),
+])
+def test_forecast_validation(map1, kw, match):
+    with pytest.raises(ValueError, match=match):
+        uah_jax.threats.forecast(jax.random.key(0), map1, **kw)
+
+
+def test_states_validation(map1):
+    st = uah_jax.threats.initial_states(map1)
+    with pytest.raises(ValueError, match="states"):
+        uah_jax.threats.forecast(jax.random.key(0), map1,
+                                 states=st._replace(x=jnp.zeros(3)))
+    with pytest.raises(ValueError, match="inside the map"):
+        uah_jax.threats.forecast(jax.random.key(0), map1,
+                                 states=st._replace(x=jnp.full(4, 500.0)))
+
+
+def test_overflowing_crop_warns(map1):
+    with warnings.catch_warnings(record=True) as rec:
+        warnings.simplefilter("always")
+        uah_jax.threats.forecast(jax.random.key(0), map1, horizon_h=0.3, crop_cells=13,
+                                 distance_rows=13, particles=64)
+    assert any("crop" in str(r.message) for r in rec)
+
+
+@pytest.mark.slow
+def test_forecast_defaults_map2():
+    sc = uah_jax.scenarios.map2()
+    fc = uah_jax.threats.forecast(jax.random.key(0), sc)
+    assert fc.table.shape == (201, 201, 106, 6, 2)
+    assert bool(np.all(np.asarray(fc.fits))) and bool(np.all(np.asarray(fc.exact)))
+    prob = np.asarray(fc.prob)
+    np.testing.assert_allclose(prob.sum(axis=(2, 3)), 1.0, rtol=1e-5)

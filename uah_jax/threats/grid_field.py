@@ -1,0 +1,88 @@
+"""A gridded, time-sliced threat field: what a forecast hands the cost (SPEC §5.2, §5.6).
+
+:class:`GridField` implements the :class:`~uah_jax.threats.field.ThreatField` protocol
+from a table of distance fields and nearest-zone heights over the terrain's node grid at
+``S`` time slices. ``sample(x, y, t)`` interpolates **bilinearly in space and linearly in
+time** (clamped to the first and last slice, and to the map border), and returns the
+squared distance and the height of every threat.
+
+Layout (SPEC §5.6: the threat term is bound by memory gathers): the table is
+``[H, W, S, K, 2]`` (distance km, height m), so for one point the two neighbouring slices
+of all K threats at one grid node are ``4K`` contiguous numbers: four contiguous reads
+per point (the four corners of its cell), instead of ``8K`` scattered reads from
+``[K, S, H, W]`` arrays. Stored as float16 by default (``dtype``), which halves the bytes
+read: the relative rounding is 2^-11 (0.02 km at 40 km, 0.25 km at 400 km; heights
+0.5 m at 1000 m). Distances are stored clipped to :data:`FAR_KM` (so an empty zone,
+whose distance is +inf, reads as "very far" and interpolation never meets inf).
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+from jax import lax
+
+__all__ = ["GridField", "FAR_KM"]
+
+#: Distance stored for cells with no zone (km): far enough that every cost term is ~0,
+#: small enough for float16.
+FAR_KM = 10000.0
+
+
+class GridField(NamedTuple):
+    """Threat field sampled from per-slice distance grids (a pytree).
+
+    Attributes:
+        table: ``[H, W, S, K, 2]`` (distance km, nearest-zone height m), float16/32.
+        t0: time of slice 0, h. inv_dt: 1 / slice interval, 1/h.
+        x_min, y_min: position of node (0, 0), km. inv_cell: 1 / node spacing, 1/km.
+        radius: ``[K]`` R_max, km. kind: ``[K]`` int32. active: ``[K]`` bool.
+    """
+
+    table: jnp.ndarray
+    t0: jnp.ndarray
+    inv_dt: jnp.ndarray
+    x_min: jnp.ndarray
+    y_min: jnp.ndarray
+    inv_cell: jnp.ndarray
+    radius: jnp.ndarray
+    kind: jnp.ndarray
+    active: jnp.ndarray
+
+    def sample(self, x, y, t):
+        """``(dist2 [K, P] km², height [K, P] m)`` at points ``x, y [P]`` km, times ``t [P]`` h."""
+        h, w, s, k, _ = self.table.shape
+        f32 = jnp.float32
+        u = jnp.clip((x - self.x_min) * self.inv_cell, 0.0, w - 1.0)
+        v = jnp.clip((y - self.y_min) * self.inv_cell, 0.0, h - 1.0)
+        j0 = jnp.clip(jnp.floor(u).astype(jnp.int32), 0, w - 2)
+        i0 = jnp.clip(jnp.floor(v).astype(jnp.int32), 0, h - 2)
+        fu, fv = u - j0, v - i0
+        ns = 2 if s > 1 else 1
+        if s > 1:
+            ts = jnp.clip((t - self.t0) * self.inv_dt, 0.0, s - 1.0)
+            s0 = jnp.clip(jnp.floor(ts).astype(jnp.int32), 0, s - 2)
+            fs = ts - s0
+        else:
+            s0 = jnp.zeros_like(i0)
+            fs = jnp.zeros_like(fu)
+        tab = self.table.reshape((h, w, s * k * 2))
+        blk = ns * k * 2
+        start = s0 * (k * 2)
+
+        def corner(di, dj):
+            # One contiguous read per corner: both slices, all K threats, (d, height);
+            # interpolated in time at once -> [P, K, 2].
+            g = jax.vmap(lambda i, j, st: lax.dynamic_slice(tab, (i, j, st), (1, 1, blk)))(
+                i0 + di, j0 + dj, start).reshape((-1, ns, k, 2)).astype(f32)
+            return g[:, 0] + fs[:, None, None] * (g[:, 1] - g[:, 0]) if ns == 2 else g[:, 0]
+
+        c00, c01, c10, c11 = corner(0, 0), corner(0, 1), corner(1, 0), corner(1, 1)
+        fu_, fv_ = fu[:, None, None], fv[:, None, None]
+        top = c00 + fu_ * (c01 - c00)
+        bot = c10 + fu_ * (c11 - c10)
+        val = top + fv_ * (bot - top)  # [P, K, 2]
+        d = val[..., 0].T  # [K, P]: threats first, points minor (the cost's layout)
+        return d * d, val[..., 1].T
