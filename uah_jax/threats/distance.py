@@ -199,7 +199,7 @@ def _local_row_pass(mask, hq, sentinel: int):
 
 
 def zone_distance_table(zones, origin, shape: tuple[int, int], cell_km, heights, *,
-                        rows: int = 24):
+                        rows: int = 16):
     """Distance (km) from every node of the full grid to the nearest zone node, and that
     node's terrain height (m), for zones held in crops; output in the cost's layout.
 
@@ -211,8 +211,9 @@ def zone_distance_table(zones, origin, shape: tuple[int, int], cell_km, heights,
        full width analytically (left of the crop the nearest zone cell of a row is its
        leftmost one, and so on), for the ``rows`` crop rows around the zone's rows;
     2. column pass: for every node ``(i, j)`` of the full ``[H, W]`` grid, the min over
-       those rows of ``g^2 + (i - i')^2``, computed in ``[H, W, N]`` layout (``N`` minor,
-       vectorised), as one integer ``min`` of keys ``(d^2 << b) | row``.
+       those rows of ``g^2 + (i - i')^2`` (integers, in cells), computed in ``[H, W, N]``
+       layout (``N`` minor, vectorised) as one fused chain of ``rows`` compare-selects
+       that carries the nearest row's height along (no gathers).
 
     Exact for every node of the full grid whenever the zone's rows span at most ``rows``
     rows (``exact``); otherwise rows outside the window are ignored (distances are upper
@@ -233,10 +234,7 @@ def zone_distance_table(zones, origin, shape: tuple[int, int], cell_km, heights,
     n, c, c2 = zones.shape
     h, w = shape
     wr = int(min(rows, c))
-    bits = max(1, math.ceil(math.log2(max(wr, 2))))
     sentinel = h + w + 2
-    if ((sentinel * sentinel + h * h) << bits) >= 2**31:
-        raise ValueError(f"grid {shape} is too large for the int32 keys")
     r_o = origin[:, 0].astype(jnp.int32)
     c_o = origin[:, 1].astype(jnp.int32)
 
@@ -263,10 +261,10 @@ def zone_distance_table(zones, origin, shape: tuple[int, int], cell_km, heights,
     g_full = jnp.minimum(g_full, sentinel)  # [N, Wr, W]
     h_full = jnp.take_along_axis(h_loc, jl[:, None, :], axis=2)
 
-    ga = jnp.transpose(g_full * g_full, (1, 2, 0)) << bits  # [Wr, W, N]
+    ga = jnp.transpose(g_full * g_full, (1, 2, 0))  # [Wr, W, N]
     ii = jnp.arange(h, dtype=jnp.int32)[:, None, None]
     di = ii - (r_o[:, None] + win_rows).T[None, :, :]  # [H, Wr, N]
-    gb = jnp.transpose(((di * di) << bits) | d[None, :, None], (1, 0, 2))  # [Wr, H, N]
+    gb = jnp.transpose(di * di, (1, 0, 2))  # [Wr, H, N]
     ht = jnp.transpose(h_full, (1, 2, 0))  # [Wr, W, N]
     # Materialise the small operands first: otherwise XLA fuses their transposes and
     # gathers into the big loop below and recomputes them for every output element.
@@ -274,16 +272,19 @@ def zone_distance_table(zones, origin, shape: tuple[int, int], cell_km, heights,
     # into column-major layouts and the loop below reads them with a stride.)
     ga2, gb2, ht2 = lax.optimization_barrier((ga.reshape((wr, w * n)), gb.reshape((wr, h * n)),
                                               ht.reshape((wr, w * n))))
-    ht = ht2.reshape((wr, w, n))
-    key = None
+    # The nearest row's height rides along the min (a select), so no gather is needed.
+    key, hsel = None, None
     for k in range(wr):
         term = ga2[k].reshape((1, w, n)) + gb2[k].reshape((h, 1, n))  # [H, W, N]
-        key = term if key is None else jnp.minimum(key, term)
-    key = lax.optimization_barrier(key)
-    dist2 = key >> bits
-    dstar = key & ((1 << bits) - 1)
+        hk = ht2[k].reshape((1, w, n))
+        if key is None:
+            key, hsel = term, jnp.broadcast_to(hk, term.shape)
+        else:
+            better = term < key
+            key = jnp.where(better, term, key)
+            hsel = jnp.where(better, hk, hsel)
+    dist2 = key
     found = dist2 < sentinel * sentinel
     dist = jnp.where(found, jnp.sqrt(dist2.astype(jnp.float32)) * cell_km, jnp.inf)
-    hsel = jnp.take_along_axis(ht, dstar, axis=0)  # [H, W, N]
     height = jnp.where(found, hsel.astype(jnp.float32) * 0.1, 0.0)
     return dist.astype(jnp.float32), height, exact

@@ -100,7 +100,7 @@ class ForecastConfig:
     lookahead_cells: float = 1.0
     hold_stopped: bool = True
     crop_cells: int = 48
-    distance_rows: int = 24
+    distance_rows: int = 16
     field_dtype: str = "float16"
     pad_to: int | None = None
     check: bool = True
