@@ -175,10 +175,14 @@ def main(argv=None):
     cells = (4.0, 2.0) if args.quick else (4.0, 2.0, 1.0)
     for cell in cells:
         sc = sc2.replace(cell_km=cell)
-        first, run, fc = forecast_timing(sc, max(2, reps // 2))
+        # Zones span twice as many cells on the 1 km grid: give the distance pass the rows.
+        opts = {"distance_rows": 32} if cell < 2 else {}
+        first, run, fc = forecast_timing(sc, max(2, reps // 2), **opts)
         res["grid"][sc.grid_shape[0]] = {"wall_s": run, "compile_plus_first_s": first,
                                          "cell_km": cell, "slices": int(fc.times.shape[0]),
-                                         "fits": bool(np.all(np.asarray(fc.fits)))}
+                                         "options": opts,
+                                         "fits": bool(np.all(np.asarray(fc.fits))),
+                                         "exact": bool(np.all(np.asarray(fc.exact)))}
         print(f"grid {sc.grid_shape[0]:3d}^2 (cell {cell} km): {run:.3f} s")
 
     print("\n== path-cost throughput, Map 2, n = 20, segment_samples = 4 ==")

@@ -73,6 +73,9 @@ __all__ = [
 #: The candidate turns k (in units of 45°), in the roulette order of eq. 12.
 TURNS = (-2, -1, 0, 1, 2)
 _TURNS = np.asarray(TURNS, np.int32)
+# cos / sin of the 8 compass headings (exact zeros at 90°, 180°, 270°).
+_COS8 = np.round(np.cos(np.arange(8) * np.pi / 4), 15).astype(np.float32)
+_SIN8 = np.round(np.sin(np.arange(8) * np.pi / 4), 15).astype(np.float32)
 
 
 class ThreatState(NamedTuple):
@@ -237,9 +240,9 @@ def step_with_uniform(u, state: ThreatState, params: StepParams, terrain: Terrai
     f32 = jnp.float32
     turns = jnp.asarray(_TURNS)
     cand = jnp.mod(h + turns, 8)  # [5]
-    ang = cand.astype(f32) * (math.pi / 4)
+    cos8, sin8 = jnp.asarray(_COS8), jnp.asarray(_SIN8)
     look = jnp.maximum(v * params.dt, params.lookahead_km)
-    cx, sx = jnp.cos(ang), jnp.sin(ang)
+    cx, sx = cos8[cand], sin8[cand]
     slopes = terrain.slope_between(x, y, x + look * cx, y + look * sx)  # [5] rad
     absl = jnp.abs(slopes)
     pi_t = _terrain_factor(absl[2], jnp.sum(absl), params)
@@ -257,9 +260,8 @@ def step_with_uniform(u, state: ThreatState, params: StepParams, terrain: Terrai
     probs = jnp.where(stuck, 0.0, w / jnp.where(stuck, 1.0, total))
     turn = jnp.where(stuck, 0, turns[idx])
     h_new = jnp.mod(h + turn, 8)
-    a_new = h_new.astype(f32) * (math.pi / 4)
-    nx = x + v * jnp.cos(a_new) * params.dt
-    ny = y + v * jnp.sin(a_new) * params.dt
+    nx = x + v * cos8[h_new] * params.dt
+    ny = y + v * sin8[h_new] * params.dt
     hh, ww = terrain.heights.shape
     x_max = terrain.x_min + (ww - 1) * terrain.cell_km
     y_max = terrain.y_min + (hh - 1) * terrain.cell_km
