@@ -12,8 +12,9 @@ Measures, on whatever CPU runs it (medians of several runs, after compilation):
 * scaling in particles (128 … 4096) and in grid size (101 … 401 nodes a side, Map 2
   with 4, 2 and 1 km cells);
 * path-cost throughput on Map 2 (n = 20, default ``segment_samples=4``, batches of 5000
-  paths near the S→T line, ``jit(vmap(path_cost))``) with the static field and with the
-  forecast's ``GridField``.
+  paths near the S→T line, ``jit(vmap(path_cost))``) with the static field, the
+  forecast's exact ``GridField`` (float16 and float32 tables) and the approximate
+  ``DiscField`` (with its distance error against the grid field).
 
 Results go to ``benchmarks/results/bench_forecast.json``.
 """
@@ -126,6 +127,19 @@ def cost_throughput(scenario, field, batch, reps):
     return first, batch / run / 1e6
 
 
+def disc_error(scenario, fc, disc, n=20000):
+    """|d_disc - d_grid| (km) at random points and times of the horizon."""
+    rng = np.random.default_rng(0)
+    x0, x1, y0, y1 = scenario.bounds[:4]
+    x = jnp.asarray(rng.uniform(x0, x1, n), jnp.float32)
+    y = jnp.asarray(rng.uniform(y0, y1, n), jnp.float32)
+    t = jnp.asarray(rng.uniform(float(fc.times[0]), float(fc.times[-1]), n), jnp.float32)
+    dg = np.sqrt(np.asarray(fc.field().sample(x, y, t)[0]))
+    dd = np.sqrt(np.asarray(disc.sample(x, y, t)[0]))
+    e = np.abs(dg - dd)
+    return {"max_abs_err_km": float(e.max()), "mean_abs_err_km": float(e.mean())}
+
+
 def nbytes(tree):
     return int(sum(np.asarray(x).nbytes for x in jax.tree.leaves(tree)))
 
@@ -197,6 +211,22 @@ def main(argv=None):
     first, meps = cost_throughput(sc, fc32.field(), batch, reps)
     res["cost"]["forecast_f32"] = {"M_evals_per_s": meps, "compile_plus_first_s": first}
     print(f"{'forecast_f32':14s}: {meps:.3f} M paths/s")
+    t = time.perf_counter()
+    disc = fc.disc_field()
+    fit_s = time.perf_counter() - t
+    first, meps = cost_throughput(sc, disc, batch, reps)
+    err = disc_error(sc, fc, disc)
+    res["cost"]["disc"] = {"M_evals_per_s": meps, "compile_plus_first_s": first,
+                           "fit_s": fit_s, "fit_error_km": float(disc.fit_error_km), **err}
+    print(f"{'disc (approx.)':14s}: {meps:.3f} M paths/s  (fit {fit_s * 1e3:.0f} ms; |d_disc - "
+          f"d_grid| max {err['max_abs_err_km']:.2f} km, mean {err['mean_abs_err_km']:.2f} km)")
+    # f16 table against the float32 one (the cost's rounding).
+    rng = np.random.default_rng(1)
+    pts = [jnp.asarray(rng.uniform(0, 400, 20000), jnp.float32) for _ in range(2)]
+    tt = jnp.asarray(rng.uniform(0, float(fc.times[-1]), 20000), jnp.float32)
+    d16 = np.sqrt(np.asarray(fc.field().sample(pts[0], pts[1], tt)[0]))
+    d32 = np.sqrt(np.asarray(fc32.field().sample(pts[0], pts[1], tt)[0]))
+    res["cost"]["f16_vs_f32_max_rel_err"] = float(np.max(np.abs(d16 - d32) / np.maximum(d32, 1)))
 
     res["peak_rss_mib"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     print(f"\npeak RSS {res['peak_rss_mib']:.0f} MiB")

@@ -365,3 +365,27 @@ def test_forecast_pictures_and_cli(tmp_path, fc1, map1, capsys):
     assert "wrote" in out and "map1_zones.png" in out
     with pytest.raises(SystemExit, match="particles"):
         main_forecast(["map1", "--particles", "0"])
+
+
+def test_disc_field_approximates_grid_field(fc1, map1, key):
+    disc = fc1.disc_field()
+    assert float(disc.fit_error_km) < 2 * map1.cell_km
+    rng = np.random.default_rng(1)
+    x = jnp.asarray(rng.uniform(0, 200, 3000), jnp.float32)
+    y = jnp.asarray(rng.uniform(0, 200, 3000), jnp.float32)
+    t = jnp.asarray(rng.uniform(-0.1, 0.6, 3000), jnp.float32)
+    dg, _ = fc1.field().sample(x, y, t)
+    dd, hd = disc.sample(x, y, t)
+    assert dd.shape == hd.shape == (4, 3000)
+    err = np.abs(np.sqrt(np.asarray(dg)) - np.sqrt(np.asarray(dd)))
+    assert err.max() <= 3 * map1.cell_km
+    pb = uah_jax.make_problem(map1, field=disc)
+    assert np.isfinite(float(uah_jax.path_cost(pb, 0.5 * (pb.lower + pb.upper))))
+    # A static threat: its disc collapses on the threat's node.
+    sc = flat_scenario((Threat("gun", 40.0, 55.0, speed_kmh=0.0, radius_km=20.0),))
+    fc = uah_jax.threats.forecast(key, sc, horizon_h=0.2, sigma=0.0, particles=16)
+    d2, _ = fc.disc_field().sample(x * 0.5, y * 0.5, t)
+    ds, _ = uah_jax.static_field(sc).sample(x * 0.5, y * 0.5, t)
+    assert float(jnp.max(jnp.abs(jnp.sqrt(d2) - jnp.sqrt(ds)))) <= sc.cell_km
+    with pytest.raises(ValueError, match="degree"):
+        fc.disc_field(degree=-1)

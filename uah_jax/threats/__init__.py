@@ -2,6 +2,7 @@
 and the fields the cost consumes (static and gridded)."""
 
 from uah_jax.threats.diffusion import diffuse, diffusion_kernel
+from uah_jax.threats.disc_field import DiscField, disc_field
 from uah_jax.threats.distance import distance_transform, distance_transform_full
 from uah_jax.threats.field import StaticField, ThreatField, static_field
 from uah_jax.threats.forecast import Forecast, ForecastConfig, default_horizon, forecast
@@ -19,7 +20,8 @@ from uah_jax.threats.zones import hdr_threshold, no_fly_zones, zone_boundary
 __all__ = [
     "StaticField", "ThreatField", "static_field",
     "ThreatState", "StepParams", "StepInfo", "step", "step_params", "initial_states",
-    "Forecast", "ForecastConfig", "forecast", "default_horizon", "GridField",
+    "Forecast", "ForecastConfig", "forecast", "default_horizon", "GridField", "DiscField",
+    "disc_field",
     "diffusion_kernel", "diffuse", "hdr_threshold", "no_fly_zones", "zone_boundary",
     "distance_transform", "distance_transform_full",
 ]

@@ -215,6 +215,13 @@ class Forecast(NamedTuple):
         """``[K, S, H, W]`` terrain height (m) of the nearest zone node."""
         return jnp.transpose(self.table[..., 1], (3, 2, 0, 1)).astype(jnp.float32)
 
+    def disc_field(self, degree: int = 4):
+        """The fast approximate :class:`~uah_jax.threats.disc_field.DiscField` (zones as
+        discs moving along fitted polynomials; no table reads)."""
+        from uah_jax.threats.disc_field import disc_field
+
+        return disc_field(self, degree)
+
     def field(self) -> GridField:
         """The :class:`~uah_jax.threats.grid_field.GridField` the cost consumes unchanged:
         ``make_problem(scenario, field=forecast.field())``."""
