@@ -166,7 +166,7 @@ def main(argv=None):
                "slices": n_slices, "grid": list(sc.grid_shape),
                "stages_s": {s: v[1] for s, v in split.items()},
                "stage_compile_s": {s: v[0] for s, v in split.items()},
-               "bytes": {"table": int(fc.table.nbytes), "all_stored": nbytes(fc)},
+               "bytes": {"table_f32": int(fc.table.nbytes), "all_stored": nbytes(fc)},
                "fits": bool(np.all(np.asarray(fc.fits))),
                "exact": bool(np.all(np.asarray(fc.exact)))}
         res["forecast"][name] = row
@@ -203,14 +203,13 @@ def main(argv=None):
     batch = 2000 if args.quick else 5000
     sc, fc = fcs["map2"]
     res["cost"] = {"batch": batch}
-    for nm, fld in (("static", uah_jax.static_field(sc)), ("forecast_f16", fc.field())):
+    fc16 = uah_jax.threats.forecast(jax.random.key(0), sc, field_dtype="float16")
+    for nm, fld in (("static", uah_jax.static_field(sc)), ("forecast_f32", fc.field()),
+                    ("forecast_f16", fc16.field())):
         first, meps = cost_throughput(sc, fld, batch, reps)
         res["cost"][nm] = {"M_evals_per_s": meps, "compile_plus_first_s": first}
         print(f"{nm:14s}: {meps:.3f} M paths/s  (compile+first {first:.1f} s)")
-    fc32 = uah_jax.threats.forecast(jax.random.key(0), sc, field_dtype="float32")
-    first, meps = cost_throughput(sc, fc32.field(), batch, reps)
-    res["cost"]["forecast_f32"] = {"M_evals_per_s": meps, "compile_plus_first_s": first}
-    print(f"{'forecast_f32':14s}: {meps:.3f} M paths/s")
+    fc32 = fc
     t = time.perf_counter()
     disc = fc.disc_field()
     fit_s = time.perf_counter() - t
@@ -224,7 +223,7 @@ def main(argv=None):
     rng = np.random.default_rng(1)
     pts = [jnp.asarray(rng.uniform(0, 400, 20000), jnp.float32) for _ in range(2)]
     tt = jnp.asarray(rng.uniform(0, float(fc.times[-1]), 20000), jnp.float32)
-    d16 = np.sqrt(np.asarray(fc.field().sample(pts[0], pts[1], tt)[0]))
+    d16 = np.sqrt(np.asarray(fc16.field().sample(pts[0], pts[1], tt)[0]))
     d32 = np.sqrt(np.asarray(fc32.field().sample(pts[0], pts[1], tt)[0]))
     res["cost"]["f16_vs_f32_max_rel_err"] = float(np.max(np.abs(d16 - d32) / np.maximum(d32, 1)))
 

@@ -76,7 +76,6 @@ def disc_field(forecast, degree: int = 4) -> DiscField:
     times = np.asarray(forecast.times, np.float64)
     cell = float(forecast.cell_km)
     x0, y0 = float(forecast.x_min), float(forecast.y_min)
-    table_h = np.asarray(forecast.table[..., 1], np.float64)  # [H, W, S, K]
     k, s, c, _ = zc.shape
     ii, jj = np.mgrid[:c, :c]
     n = zc.sum(axis=(2, 3)).astype(np.float64)  # [K, S]
@@ -86,10 +85,12 @@ def disc_field(forecast, degree: int = 4) -> DiscField:
     cx, cy = x0 + cj * cell, y0 + ci * cell
     r = np.maximum(np.sqrt(n / np.pi) - 0.5, 0.0) * cell
     # Height of the zone node nearest the centroid (the table's nearest-zone height there).
-    hi = np.clip(np.round(ci).astype(int), 0, table_h.shape[0] - 1)
-    hj = np.clip(np.round(cj).astype(int), 0, table_h.shape[1] - 1)
-    kk, ss = np.meshgrid(np.arange(k), np.arange(s), indexing="ij")
-    hz = table_h[hi, hj, ss, kk]
+    h_, w_ = forecast.table.shape[:2]
+    hi = np.clip(np.round(ci).astype(np.int32), 0, h_ - 1)
+    hj = np.clip(np.round(cj).astype(np.int32), 0, w_ - 1)
+    kk, ss = np.meshgrid(np.arange(k, dtype=np.int32), np.arange(s, dtype=np.int32),
+                         indexing="ij")
+    hz = np.asarray(forecast.table[hi, hj, ss, kk, 1], np.float64)  # read on the device
     far = 1e4
     empty = n == 0
     cx, cy, r = np.where(empty, far, cx), np.where(empty, far, cy), np.where(empty, 0.0, r)

@@ -82,7 +82,9 @@ class ForecastConfig:
             zone (see module docstring); clipped to the grid.
         distance_rows: rows of the distance column pass; distances are exact when a
             zone spans at most this many rows (``Forecast.exact``); <= ``crop_cells``.
-        field_dtype: ``"float16"`` (default) or ``"float32"``, storage of the table.
+        field_dtype: ``"float32"`` (default) or ``"float16"``, storage of the table
+            (float16 halves its memory but is ~2x slower to read on CPU: the
+            conversion runs inside XLA's gather loop).
         pad_to: pad the threat axis to this many (inactive) slots; ``None``: no padding.
         check: warn when a cloud overflows its crop or a zone its distance rows (one
             device-to-host read after the forecast).
@@ -101,7 +103,7 @@ class ForecastConfig:
     hold_stopped: bool = True
     crop_cells: int = 48
     distance_rows: int = 16
-    field_dtype: str = "float16"
+    field_dtype: str = "float32"
     pad_to: int | None = None
     check: bool = True
 
@@ -206,7 +208,7 @@ class Forecast(NamedTuple):
         """``[K, S, H, W]`` km to the nearest zone node (0 inside; +inf: empty zone).
 
         Read back from the cost's table, so it carries the table's dtype rounding
-        (float16 by default: relative 2^-11)."""
+        (none for the default float32; relative 2^-11 with ``field_dtype="float16"``)."""
         d = jnp.transpose(self.table[..., 0], (3, 2, 0, 1)).astype(jnp.float32)
         return jnp.where(d >= FAR_KM, jnp.inf, d)
 

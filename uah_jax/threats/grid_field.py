@@ -10,10 +10,14 @@ Layout (SPEC §5.6: the threat term is bound by memory gathers): the table is
 ``[H, W, S, K, 2]`` (distance km, height m), so for one point the two neighbouring slices
 of all K threats at one grid node are ``4K`` contiguous numbers: four contiguous reads
 per point (the four corners of its cell), instead of ``8K`` scattered reads from
-``[K, S, H, W]`` arrays. Stored as float16 by default (``dtype``), which halves the bytes
-read: the relative rounding is 2^-11 (0.02 km at 40 km, 0.25 km at 400 km; heights
-0.5 m at 1000 m). Distances are stored clipped to :data:`FAR_KM` (so an empty zone,
-whose distance is +inf, reads as "very far" and interpolation never meets inf).
+``[K, S, H, W]`` arrays. float32 by default; float16 (the forecast's ``field_dtype``)
+halves the memory, rounds by 2^-11 relative (0.02 km at 40 km, 0.25 km at 400 km;
+heights 0.5 m at 1000 m) and on CPU reads ~2x slower (the conversion runs inside XLA's
+gather loop). Even so, ~100 numbers gathered per point make this field ~10x slower in
+the cost than :class:`~uah_jax.threats.field.StaticField`; the approximate
+:class:`~uah_jax.threats.disc_field.DiscField` needs no reads. Distances are stored
+clipped to :data:`FAR_KM` (so an empty zone, whose distance is +inf, reads as "very far"
+and interpolation never meets inf).
 """
 
 from __future__ import annotations
