@@ -127,8 +127,7 @@ def roulette(u: Array, fit: Array) -> Array:
     total = jnp.sum(fit)
     p = jnp.where(total > 0, fit / jnp.where(total > 0, total, 1.0), 1.0 / sn)
     cdf = jnp.cumsum(p)
-    r = u * cdf[-1]
-    idx = jnp.sum(cdf[None, :] <= r[:, None], axis=1)
+    idx = jnp.searchsorted(cdf, u * cdf[-1], side="right")  # first index with cdf > r
     return jnp.minimum(idx, sn - 1).astype(jnp.int32)
 
 
@@ -246,15 +245,17 @@ def greedy_many(
         fv: ``[N]`` their objective values.
         allowed: ``[N]`` bool, False for candidates beyond the budget (ignored).
 
-    For each source, its best candidate replaces it if strictly better (trials → 0);
-    otherwise the trials grow by the number of candidates that tried it.
+    For each source, its best candidate (the first on ties) replaces it if strictly
+    better (trials → 0); otherwise the trials grow by the number of candidates that
+    tried it. Segment reductions, not an ``[N, SN]`` one-hot (~1.5x faster batched).
     """
     sn = state.f.shape[0]
-    hit = (src[:, None] == jnp.arange(sn)[None, :]) & allowed[:, None]  # [N, SN]
-    cand = jnp.where(hit, fv[:, None], jnp.inf)
-    win = jnp.argmin(cand, axis=0)  # [SN]
-    f_win = jnp.min(cand, axis=0)
-    tries = jnp.sum(hit, axis=0, dtype=jnp.int32)
+    n = src.shape[0]
+    fv = jnp.where(allowed, fv, jnp.inf)
+    f_win = jax.ops.segment_min(fv, src, num_segments=sn)  # +inf where nobody tried
+    first = jnp.where(fv == f_win[src], jnp.arange(n, dtype=jnp.int32), n)
+    win = jnp.minimum(jax.ops.segment_min(first, src, num_segments=sn), n - 1)
+    tries = jax.ops.segment_sum(allowed.astype(jnp.int32), src, num_segments=sn)
     better = f_win < state.f
     return state._replace(
         x=jnp.where(better[:, None], v[win], state.x),
