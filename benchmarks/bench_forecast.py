@@ -204,12 +204,12 @@ def main(argv=None):
     sc, fc = fcs["map2"]
     res["cost"] = {"batch": batch}
     fc16 = uah_jax.threats.forecast(jax.random.key(0), sc, field_dtype="float16")
+    fc32 = uah_jax.threats.forecast(jax.random.key(0), sc)  # same key: same zones
     for nm, fld in (("static", uah_jax.static_field(sc)), ("forecast_f32", fc.field()),
                     ("forecast_f16", fc16.field())):
         first, meps = cost_throughput(sc, fld, batch, reps)
         res["cost"][nm] = {"M_evals_per_s": meps, "compile_plus_first_s": first}
         print(f"{nm:14s}: {meps:.3f} M paths/s  (compile+first {first:.1f} s)")
-    fc32 = fc
     t = time.perf_counter()
     disc = fc.disc_field()
     fit_s = time.perf_counter() - t
@@ -225,7 +225,11 @@ def main(argv=None):
     tt = jnp.asarray(rng.uniform(0, float(fc.times[-1]), 20000), jnp.float32)
     d16 = np.sqrt(np.asarray(fc16.field().sample(pts[0], pts[1], tt)[0]))
     d32 = np.sqrt(np.asarray(fc32.field().sample(pts[0], pts[1], tt)[0]))
+    res["cost"]["f16_vs_f32_max_abs_err_km"] = float(np.max(np.abs(d16 - d32)))
     res["cost"]["f16_vs_f32_max_rel_err"] = float(np.max(np.abs(d16 - d32) / np.maximum(d32, 1)))
+    c = res["cost"]
+    print(f"float16 table vs float32: max |d16 - d32| {c['f16_vs_f32_max_abs_err_km']:.3f} km, "
+          f"max relative {c['f16_vs_f32_max_rel_err']:.1e}")
 
     res["peak_rss_mib"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     print(f"\npeak RSS {res['peak_rss_mib']:.0f} MiB")
