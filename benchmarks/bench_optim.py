@@ -111,15 +111,10 @@ def bench_map1(quick):
                    converged_at=int(r.converged_at), per_seed_s={})
         for b in batches:
             keys = jax.random.split(jax.random.key(2), b)
-            if b < 1000:  # compile this batch shape (1000: timed run includes compile)
-                jax.block_until_ready(optim.solve_many(name, keys, map_cost, lo, hi,
-                                                       data=problem, **cfg))
-                t, _ = timed(repeats, optim.solve_many, name, keys, map_cost, lo, hi,
-                             data=problem, **cfg)
-            else:
-                t, _ = timed(1, optim.solve_many, name, keys, map_cost, lo, hi, data=problem,
-                             **cfg)
-                t -= row["compile_s"]  # same program size: subtract the measured compile
+            jax.block_until_ready(optim.solve_many(name, keys, map_cost, lo, hi,
+                                                   data=problem, **cfg))  # compile
+            t, _ = timed(1 if b >= 1000 else repeats, optim.solve_many, name, keys, map_cost,
+                         lo, hi, data=problem, **cfg)
             row["per_seed_s"][str(b)] = t / b
         keys = jax.random.split(jax.random.key(3), 100)
         many = optim.solve_many(name, keys, map_cost, lo, hi, data=problem, **cfg)
@@ -274,20 +269,26 @@ def bench_pygmo(quick):
         ours = optim.solve_many("abc", keys, fn, lo, hi, **cfg)
         jax.block_until_ready(optim.solve("abc", keys[0], fn, lo, hi, **cfg))
         t_one, _ = timed(5, optim.solve, "abc", keys[1], fn, lo, hi, **cfg)
+        keys100 = jax.random.split(jax.random.key(6), 100)
+        jax.block_until_ready(optim.solve_many("abc", keys100, fn, lo, hi, **cfg))
+        t_100, _ = timed(3, optim.solve_many, "abc", keys100, fn, lo, hi, **cfg)
         ours_q, theirs_q = quantiles(ours.best_f), quantiles(fvals)
         row = dict(
             pygmo=dict(quality=theirs_q, time_per_run_s=statistics.median(times),
                        n_evals=quantiles(evals)),
             ours=dict(quality=ours_q, time_per_seed_batched_s=t_batch / seeds,
-                      time_single_s=t_one, n_evals=quantiles(ours.n_evals)),
+                      time_per_seed_at_100_s=t_100 / 100, time_single_s=t_one,
+                      n_evals=quantiles(ours.n_evals)),
         )
         row["quality_ok"] = bool(ours_q["median"] <= theirs_q["median"] + theirs_q["iqr"])
         row["speed_ok"] = bool(t_batch / seeds <= 0.5 * statistics.median(times))
+        row["speed_ok_at_100"] = bool(t_100 / 100 <= 0.5 * statistics.median(times))
         out["functions"][fname] = row
         print(f"  pygmo {fname:10s} evals {budget}: pygmo median {theirs_q['median']:.4g} "
               f"IQR {theirs_q['iqr']:.3g} {1e3 * statistics.median(times):.1f} ms/run | ours "
               f"median {ours_q['median']:.4g} IQR {ours_q['iqr']:.3g} "
-              f"{1e3 * t_batch / seeds:.2f} ms/seed batched, {1e3 * t_one:.1f} ms single",
+              f"{1e3 * t_batch / seeds:.2f} ms/seed batched ({seeds}), "
+              f"{1e3 * t_100 / 100:.2f} ms/seed (100), {1e3 * t_one:.1f} ms single",
               flush=True)
     return out
 
@@ -306,11 +307,15 @@ def targets(res):
         )
         for peer, p in peers.items():
             if "solve_s" in p:
-                t[name][f"speedup_vs_{peer}"] = p["solve_s"] / row["solve_s"]
-                t[name][f"ge_200x_{peer}"] = p["solve_s"] / row["solve_s"] >= 200
+                one = p["solve_s"] / row["solve_s"]
+                batched = p["solve_s"] / row["per_seed_s"]["100"]
+                t[name][f"speedup_vs_{peer}"] = dict(single_solve=one, per_seed_at_100=batched)
+                t[name][f"ge_200x_{peer}"] = dict(single_solve=one >= 200,
+                                                   per_seed_at_100=batched >= 200)
     pg = res.get("pygmo", {})
     for fname, row in pg.get("functions", {}).items():
-        t[f"pygmo_{fname}"] = dict(quality_ok=row["quality_ok"], speed_ok=row["speed_ok"])
+        t[f"pygmo_{fname}"] = dict(quality_ok=row["quality_ok"], speed_ok=row["speed_ok"],
+                                   speed_ok_at_100=row["speed_ok_at_100"])
     return t
 
 
