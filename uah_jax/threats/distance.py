@@ -212,19 +212,23 @@ def zone_distance_table(zones, origin, shape: tuple[int, int], cell_km, heights,
        leftmost one, and so on), for the ``rows`` crop rows around the zone's rows;
     2. column pass: for every node ``(i, j)`` of the full ``[H, W]`` grid, the min over
        those rows of ``g^2 + (i - i')^2`` (integers, in cells), computed in ``[H, W, N]``
-       layout (``N`` minor, vectorised) as one fused chain of ``rows`` compare-selects
-       that carries the nearest row's height along (no gathers).
+       layout (``N`` minor, vectorised) as one fused chain of ``rows`` integer mins of
+       keys ``(d^2 << b) | q`` whose low bits carry the nearest node's quantised height
+       (no gathers, no selects).
 
     Exact for every node of the full grid whenever the zone's rows span at most ``rows``
     rows (``exact``); otherwise rows outside the window are ignored (distances are upper
-    bounds). Heights are quantised to 0.1 m. An empty zone gives ``+inf`` and height 0.
+    bounds). Heights are quantised over the terrain's range into the bits the int32 keys
+    leave (13 bits on a 201 x 201 grid: 0.09 m steps over Map 2's 750 m; 11 bits on
+    401 x 401). Among equidistant nearest nodes the lowest is taken. An empty zone gives
+    ``+inf`` and height 0.
 
     Args:
         zones: bool ``[N, C, C]`` crops.
         origin: int32 ``[N, 2]`` (row, col) of each crop's node (0, 0) in the full grid.
         shape: ``(H, W)`` of the full grid (static).
         cell_km: node spacing, km.
-        heights: ``[H, W]`` terrain heights, m (0 ... 6553 m).
+        heights: ``[H, W]`` terrain heights, m.
         rows: rows of the column pass (static), ``<= C``.
 
     Returns:
@@ -235,6 +239,15 @@ def zone_distance_table(zones, origin, shape: tuple[int, int], cell_km, heights,
     h, w = shape
     wr = int(min(rows, c))
     sentinel = h + w + 2
+    # Keys (d^2 << hb) | q pack the squared distance (cells) with the nearest node's
+    # height q, quantised over the terrain's range into the hb bits left in an int32.
+    hb = min(_HQ, 31 - math.ceil(math.log2(sentinel * sentinel + h * h + 1)))
+    if hb < 8:
+        raise ValueError(f"grid {shape} is too large for the int32 keys")
+    levels = 2**hb - 1
+    heights = jnp.asarray(heights, jnp.float32)
+    h_lo = jnp.min(heights)
+    scale = levels / jnp.maximum(jnp.max(heights) - h_lo, 1e-3)
     r_o = origin[:, 0].astype(jnp.int32)
     c_o = origin[:, 1].astype(jnp.int32)
 
@@ -249,8 +262,7 @@ def zone_distance_table(zones, origin, shape: tuple[int, int], cell_km, heights,
     zw = jnp.take_along_axis(zones, win_rows[:, :, None], axis=1)  # [N, Wr, C]
     grow = jnp.clip(r_o[:, None] + win_rows, 0, h - 1)  # [N, Wr] global rows
     gcol = jnp.clip(c_o[:, None] + jnp.arange(c2, dtype=jnp.int32)[None, :], 0, w - 1)
-    hq_full = jnp.clip(jnp.round(jnp.asarray(heights, jnp.float32) * 10.0), 0,
-                       2**_HQ - 1).astype(jnp.int32)
+    hq_full = jnp.clip(jnp.round((heights - h_lo) * scale), 0, levels).astype(jnp.int32)
     hq = hq_full[grow[:, :, None], gcol[:, None, :]]  # [N, Wr, C]
     g_loc, h_loc = _local_row_pass(zw, hq, sentinel)
 
@@ -261,30 +273,23 @@ def zone_distance_table(zones, origin, shape: tuple[int, int], cell_km, heights,
     g_full = jnp.minimum(g_full, sentinel)  # [N, Wr, W]
     h_full = jnp.take_along_axis(h_loc, jl[:, None, :], axis=2)
 
-    ga = jnp.transpose(g_full * g_full, (1, 2, 0))  # [Wr, W, N]
+    ga = (jnp.transpose(g_full * g_full, (1, 2, 0)) << hb) \
+        | jnp.transpose(h_full, (1, 2, 0))  # [Wr, W, N]
     ii = jnp.arange(h, dtype=jnp.int32)[:, None, None]
     di = ii - (r_o[:, None] + win_rows).T[None, :, :]  # [H, Wr, N]
-    gb = jnp.transpose(di * di, (1, 0, 2))  # [Wr, H, N]
-    ht = jnp.transpose(h_full, (1, 2, 0))  # [Wr, W, N]
+    gb = jnp.transpose(di * di, (1, 0, 2)) << hb  # [Wr, H, N]
     # Materialise the small operands first: otherwise XLA fuses their transposes and
     # gathers into the big loop below and recomputes them for every output element.
     # (Flattening to 2-D pins the row-major layout: otherwise XLA folds the transposes
     # into column-major layouts and the loop below reads them with a stride.)
-    ga2, gb2, ht2 = lax.optimization_barrier((ga.reshape((wr, w * n)), gb.reshape((wr, h * n)),
-                                              ht.reshape((wr, w * n))))
-    # The nearest row's height rides along the min (a select), so no gather is needed.
-    key, hsel = None, None
+    ga2, gb2 = lax.optimization_barrier((ga.reshape((wr, w * n)), gb.reshape((wr, h * n))))
+    # One fused chain of integer mins; the nearest node's height rides in the low bits.
+    key = None
     for k in range(wr):
         term = ga2[k].reshape((1, w, n)) + gb2[k].reshape((h, 1, n))  # [H, W, N]
-        hk = ht2[k].reshape((1, w, n))
-        if key is None:
-            key, hsel = term, jnp.broadcast_to(hk, term.shape)
-        else:
-            better = term < key
-            key = jnp.where(better, term, key)
-            hsel = jnp.where(better, hk, hsel)
-    dist2 = key
+        key = term if key is None else jnp.minimum(key, term)
+    dist2 = key >> hb
     found = dist2 < sentinel * sentinel
     dist = jnp.where(found, jnp.sqrt(dist2.astype(jnp.float32)) * cell_km, jnp.inf)
-    height = jnp.where(found, hsel.astype(jnp.float32) * 0.1, 0.0)
+    height = jnp.where(found, h_lo + (key & levels).astype(jnp.float32) / scale, 0.0)
     return dist.astype(jnp.float32), height, exact
