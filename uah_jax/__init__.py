@@ -1,6 +1,6 @@
 """uah_jax: ground-threat-prediction path planning for an unmanned autonomous helicopter."""
 
-from uah_jax import optim, scenarios
+from uah_jax import optim, plot, scenarios
 from uah_jax.cost import (
     CostTerms,
     Problem,
@@ -21,13 +21,22 @@ from uah_jax.scenario import (
     UAHParams,
 )
 from uah_jax.terrain import Terrain
-from uah_jax.threats import StaticField, ThreatField, static_field
+from uah_jax.threats import (
+    DiscField,
+    Forecast,
+    GridField,
+    StaticField,
+    ThreatField,
+    forecast,
+    static_field,
+)
 
 __version__ = "0.1.0"
 
 __all__ = [
-    "optim", "scenarios", "Scenario", "Threat", "UAHParams", "CostParams", "MotionParams",
+    "optim", "plot", "scenarios", "Scenario", "Threat", "UAHParams", "CostParams", "MotionParams",
     "MotionTable", "TerrainSpec", "Terrain", "StaticField", "ThreatField", "static_field",
+    "forecast", "Forecast", "GridField", "DiscField",
     "Problem", "make_problem", "decode", "CostTerms", "cost_terms", "path_cost",
     "smooth_cost_terms", "smooth_path_cost",
 ]

@@ -4,6 +4,9 @@ Subcommands:
 
 * ``uah-jax show SCENARIO [--out DIR] [--n N]``: cost breakdown of the straight S→T line
   and a PNG of the terrain, threats, S, T and that line.
+* ``uah-jax forecast SCENARIO [--out DIR] [--seed S] [--particles P] [--horizon H]``:
+  Monte Carlo threat forecast; writes the diffusion sequence (paper Fig. 19), the no-fly
+  zone boundaries (Fig. 20) and sampled particle tracks.
 
 ``SCENARIO`` is a preset name (``map1``, ``map2``) or a scenario JSON file.
 """
@@ -88,6 +91,9 @@ def build_parser() -> argparse.ArgumentParser:
     show.add_argument("--out", default="out", help="output folder (default: out)")
     show.add_argument("--n", type=int, default=20, help="number of waypoints (default: 20)")
     show.set_defaults(func=_show)
+    from uah_jax.threats.cli_forecast import add_forecast_parser
+
+    add_forecast_parser(sub)
     return p
 
 

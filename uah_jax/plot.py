@@ -8,6 +8,8 @@
   positions and headings, and a zoomed panel per threat.
 * :func:`plot_particle_tracks` — a sample of Monte Carlo particle tracks per threat.
 * :func:`forecast_figures` — all three for a scenario and its forecast, written as PNGs.
+* :func:`plot_scenario` — the map, threats, S, T and paths with their altitude profiles
+  (defined in :mod:`uah_jax.plot_paths`, re-exported here).
 
 Zones are a few km across on maps of hundreds of km, so every figure pairs the whole map
 with zoomed panels.
@@ -19,8 +21,10 @@ import os
 
 import numpy as np
 
-__all__ = ["plot_diffusion_sequence", "plot_zone_boundaries", "plot_particle_tracks",
-           "forecast_figures", "THREAT_COLOURS"]
+from uah_jax.plot_paths import plot_scenario  # noqa: E402  (re-export)
+
+__all__ = ["plot_scenario", "plot_diffusion_sequence", "plot_zone_boundaries",
+           "plot_particle_tracks", "forecast_figures", "THREAT_COLOURS"]
 
 THREAT_COLOURS = {"radar": "tab:blue", "missile": "tab:red", "gun": "tab:orange"}
 _KIND_NAMES = ("radar", "missile", "gun")
