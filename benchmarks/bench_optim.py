@@ -3,7 +3,8 @@
 Parts:
   1. Map 1 (static threats, n = 20 waypoints, SN = 50, 200 iterations), every registry
      algorithm: compile time, wall time of one solve after compilation, time per seed at
-     1, 10, 100, 1000 seeds (``solve_many``), final exact cost over 100 seeds.
+     1, 10, 100, 1000 seeds (``solve_many``; 1000 in chunks of 100), final exact cost
+     over 100 seeds, and the cost alone at the same number of evaluations.
   2. Python peers on the same Map 1 cost and budget: mealpy ``OriginalABC`` and NiaPy
      ``ArtificialBeeColonyAlgorithm`` (the cost is one jitted single-path call from NumPy).
   3. pygmo ``bee_colony`` (C++) vs our ``"abc"`` on Rosenbrock and Rastrigin D = 30 at
@@ -111,10 +112,11 @@ def bench_map1(quick):
                    converged_at=int(r.converged_at), per_seed_s={})
         for b in batches:
             keys = jax.random.split(jax.random.key(2), b)
+            bcfg = dict(cfg, chunk_size=100) if b > 100 else cfg  # bounded memory
             jax.block_until_ready(optim.solve_many(name, keys, map_cost, lo, hi,
-                                                   data=problem, **cfg))  # compile
+                                                   data=problem, **bcfg))  # compile
             t, _ = timed(1 if b >= 1000 else repeats, optim.solve_many, name, keys, map_cost,
-                         lo, hi, data=problem, **cfg)
+                         lo, hi, data=problem, **bcfg)
             row["per_seed_s"][str(b)] = t / b
         keys = jax.random.split(jax.random.key(3), 100)
         many = optim.solve_many(name, keys, map_cost, lo, hi, data=problem, **cfg)

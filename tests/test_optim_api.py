@@ -216,3 +216,16 @@ def test_raw_uint32_keys_accepted():
                     **config("abc"))
     t = run("abc", jax.random.wrap_key_data(jax.random.PRNGKey(0)))
     np.testing.assert_array_equal(np.asarray(r.history), np.asarray(t.history))
+
+
+def test_solve_many_chunked_matches_unchunked(key):
+    keys = jax.random.split(key, 5)  # 5 seeds in chunks of 2: padded to 6, padding dropped
+    a = optim.solve_many("abc", keys, counted_sphere, LOWER, UPPER, data=SHIFT, **config("abc"))
+    b = optim.solve_many("abc", keys, counted_sphere, LOWER, UPPER, data=SHIFT,
+                         chunk_size=2, **config("abc"))
+    assert b.history.shape == (5, ITERS) and b.best_x.shape == (5, D)
+    np.testing.assert_allclose(np.asarray(a.history[:, :3]), np.asarray(b.history[:, :3]),
+                               rtol=1e-4, atol=1e-6)
+    with pytest.raises(ValueError, match=r"`chunk_size` \(=0\)"):
+        optim.solve_many("abc", keys, counted_sphere, LOWER, UPPER, data=SHIFT, chunk_size=0,
+                         **config("abc"))

@@ -184,20 +184,38 @@ def _solve_jit(key, lower, upper, data, temps, budget, **kw):
     return _solve_core(key, lower, upper, data, temps, budget, **kw)
 
 
-@functools.partial(jax.jit, static_argnames=_STATIC)
-def _solve_many_jit(keys, lower, upper, data, temps, budget, **kw):
+def _batched(kw: dict, chunk: int | None) -> Callable:
+    """``f(keys [B], lower, upper, data, temps, budget)`` -> Result ``[B]``: one ``vmap``,
+    or, with ``chunk``, a ``lax.map`` over padded chunks of ``chunk`` seeds (bounded
+    memory: large batches stay in cache)."""
     core = functools.partial(_solve_core, **kw)
-    batched = jax.vmap(core, in_axes=(0, None, None, None, None, None))
-    return batched(keys, lower, upper, data, temps, budget)
+    vm = jax.vmap(core, in_axes=(0, None, None, None, None, None))
+    if chunk is None:
+        return vm
+
+    def run(keys, *args):
+        n = keys.shape[0]
+        if n <= chunk:
+            return vm(keys, *args)
+        pad = (-n) % chunk
+        if pad:
+            keys = jnp.concatenate([keys, jnp.broadcast_to(keys[-1:], (pad,))])
+        out = jax.lax.map(lambda k: vm(k, *args), keys.reshape(-1, chunk))
+        return jax.tree_util.tree_map(lambda a: a.reshape((-1,) + a.shape[2:])[:n], out)
+
+    return run
 
 
-@functools.partial(jax.jit, static_argnames=(*_STATIC, "mesh"))
-def _solve_sharded_jit(keys, lower, upper, data, temps, budget, *, mesh, **kw):
-    core = functools.partial(_solve_core, **kw)
-    batched = jax.vmap(core, in_axes=(0, None, None, None, None, None))
+@functools.partial(jax.jit, static_argnames=(*_STATIC, "chunk"))
+def _solve_many_jit(keys, lower, upper, data, temps, budget, *, chunk, **kw):
+    return _batched(kw, chunk)(keys, lower, upper, data, temps, budget)
+
+
+@functools.partial(jax.jit, static_argnames=(*_STATIC, "mesh", "chunk"))
+def _solve_sharded_jit(keys, lower, upper, data, temps, budget, *, mesh, chunk, **kw):
     rep = PartitionSpec()
     fn = jax.shard_map(
-        batched,
+        _batched(kw, chunk),
         mesh=mesh,
         in_specs=(PartitionSpec("seeds"), rep, rep, rep, rep, rep),
         out_specs=PartitionSpec("seeds"),
@@ -308,7 +326,8 @@ def solve(
 
 def solve_many(
     name: str, keys: Array, objective: Callable, lower: Any, upper: Any, *, data: Any = None,
-    devices: int | str | Sequence[Any] | None = None, **config: Any,
+    devices: int | str | Sequence[Any] | None = None, chunk_size: int | None = None,
+    **config: Any,
 ) -> Result:
     """:func:`solve` for a batch of keys ``[B]`` in one compiled program (``vmap``).
 
@@ -319,21 +338,28 @@ def solve_many(
             an int (the first n devices) or a sequence of devices: the batch is padded to
             a multiple of the device count, split with ``jax.shard_map`` and the padding
             dropped, so any B works on any number of devices.
+        chunk_size: ``None`` vmaps the whole batch (per device) at once; an int runs it
+            as a ``lax.map`` over chunks of that many seeds (memory stays bounded; on the
+            2-core CPU, Map 1 at 1000 seeds runs ~2x faster per seed with chunks of 100).
 
     Returns:
         :class:`Result` with a leading ``[B]`` axis on every field.
     """
     keys = _as_keys(keys, batched=True)
     lower, upper, temps, budget, kw = _prepare(name, objective, lower, upper, data, config)
+    if chunk_size is not None and int(chunk_size) < 1:
+        raise ValueError(f"`chunk_size` (={chunk_size}) must be >= 1")
+    chunk = None if chunk_size is None else int(chunk_size)
     if devices is None:
-        return _solve_many_jit(keys, lower, upper, data, temps, budget, **kw)
+        return _solve_many_jit(keys, lower, upper, data, temps, budget, chunk=chunk, **kw)
     devs = _resolve_devices(devices)
     n = keys.shape[0]
     pad = (-n) % len(devs)
     if pad:
         keys = jnp.concatenate([keys, jnp.broadcast_to(keys[-1:], (pad,))])
     mesh = Mesh(np.asarray(devs), ("seeds",))
-    out = _solve_sharded_jit(keys, lower, upper, data, temps, budget, mesh=mesh, **kw)
+    out = _solve_sharded_jit(keys, lower, upper, data, temps, budget, mesh=mesh,
+                             chunk=chunk, **kw)
     return jax.tree_util.tree_map(lambda a: a[:n], out)
 
 
