@@ -8,8 +8,10 @@ from uah_jax.cost import (
     decode,
     make_problem,
     path_cost,
+    path_objective,
     smooth_cost_terms,
     smooth_path_cost,
+    smooth_path_objective,
 )
 from uah_jax.scenario import (
     CostParams,
@@ -38,5 +40,5 @@ __all__ = [
     "MotionTable", "TerrainSpec", "Terrain", "StaticField", "ThreatField", "static_field",
     "forecast", "Forecast", "GridField", "DiscField",
     "Problem", "make_problem", "decode", "CostTerms", "cost_terms", "path_cost",
-    "smooth_cost_terms", "smooth_path_cost",
+    "smooth_cost_terms", "smooth_path_cost", "path_objective", "smooth_path_objective",
 ]

@@ -42,7 +42,7 @@ from jax import lax
 from uah_jax.cost.problem import Problem
 
 __all__ = ["CostTerms", "cost_terms", "path_cost", "smooth_cost_terms", "smooth_path_cost",
-           "path_points"]
+           "path_points", "path_objective", "smooth_path_objective"]
 
 _ALT_SCALE_M = 100.0
 
@@ -284,3 +284,19 @@ def smooth_path_cost(problem: Problem, E, temperature):
     Use for gradients only; report :func:`path_cost`.
     """
     return _total(problem, smooth_cost_terms(problem, E, temperature))
+
+
+def path_objective(E, problem: Problem):
+    """:func:`path_cost` with the optimisers' argument order ``objective(x, data)``.
+
+    A module-level function (stable identity), so ``uah_jax.optim.solve(name, key,
+    path_objective, problem.lower, problem.upper, data=problem)`` compiles once and
+    reuses the program for every new problem of the same shapes.
+    """
+    return path_cost(problem, E)
+
+
+def smooth_path_objective(E, problem: Problem, temperature):
+    """:func:`smooth_path_cost` as ``smooth(x, data, temperature)`` for the ``+refine``
+    algorithms (``smooth=smooth_path_objective, temperature=...``)."""
+    return smooth_path_cost(problem, E, temperature)
