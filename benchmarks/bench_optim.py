@@ -41,13 +41,9 @@ SN, ITERS, N_WAYPOINTS = 50, 200, 20
 TEMPERATURE = (1.0, 0.01)  # annealed surrogate temperature for the "+refine" entries
 
 
-def map_cost(E, problem):
-    """Adapter: the optimisers call ``objective(x, data)``; the cost takes data first."""
-    return uah_jax.path_cost(problem, E)
-
-
-def map_smooth(E, problem, temperature):
-    return uah_jax.smooth_path_cost(problem, E, temperature)
+# The library's adapters in the optimisers' ``objective(x, data)`` order.
+map_cost = uah_jax.path_objective
+map_smooth = uah_jax.smooth_path_objective
 
 
 def timed(repeats, fn, *args, **kwargs):
