@@ -99,7 +99,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
-    if getattr(args, "n", 1) is not None and getattr(args, "n", 1) < 1:
+    if args.command == "show" and args.n < 1:
         raise SystemExit(f"uah-jax: --n (={args.n}) must be >= 1")
     return args.func(args)
 

@@ -80,7 +80,11 @@ class Problem:
     kappa2: float = 1.0
 
     def replace(self, **changes) -> Problem:
-        """A copy with some fields changed (e.g. ``start=``, ``t0=``, ``field=``)."""
+        """A copy with some data fields changed (e.g. ``field=``, ``t0=``, ``weights=``).
+
+        To plan from a new start point use ``make_problem(scenario, start=..., t0=...)``:
+        the planes ``xs`` and the box depend on the start and are rebuilt there.
+        """
         return dataclasses.replace(self, **changes)
 
 
