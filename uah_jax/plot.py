@@ -21,7 +21,7 @@ import os
 
 import numpy as np
 
-from uah_jax.plot_paths import plot_scenario  # noqa: E402  (re-export)
+from uah_jax.plot_paths import finish_map_axes, plot_scenario  # noqa: E402  (re-export)
 
 __all__ = ["plot_scenario", "plot_diffusion_sequence", "plot_zone_boundaries",
            "plot_particle_tracks", "forecast_figures", "THREAT_COLOURS"]
@@ -58,6 +58,21 @@ def _window(mask, extent, margin_km=4.0, min_km=16.0):
     half = 0.5 * max(xs[jj.max()] - xs[jj.min()], ys[ii.max()] - ys[ii.min()]) + margin_km
     half = max(half, 0.5 * min_km)
     return (cx - half, cx + half, cy - half, cy + half)
+
+
+def _map_and_panels(plt, n_panels, fig=None):
+    """A figure with the whole map on top and up to 6 zoomed panels per row below.
+
+    Returns ``(fig, gridspec, map_axes, n_columns)``; panel ``n`` is
+    ``gs[1 + n // n_columns, n % n_columns]``.
+    """
+    ncol = max(1, min(n_panels, 6))
+    nrow = int(np.ceil(n_panels / ncol))
+    if fig is None:
+        fig = plt.figure(figsize=(max(9.0, 2.4 * ncol), 9.0 + 2.6 * nrow),
+                         constrained_layout=True)
+    gs = fig.add_gridspec(1 + nrow, ncol, height_ratios=[3.4] + [1.0] * nrow)
+    return fig, gs, fig.add_subplot(gs[0, :]), ncol
 
 
 def _label(k, kinds):
@@ -172,13 +187,7 @@ def plot_zone_boundaries(zones, heights, extent, *, times=None, kinds=None, acti
     plt = _plt()
     zones = np.asarray(zones, bool)
     k_all = [k for k in range(zones.shape[0]) if active is None or bool(active[k])]
-    ncol = max(1, min(len(k_all), 6))
-    nrow_z = int(np.ceil(len(k_all) / ncol))
-    if fig is None:
-        fig = plt.figure(figsize=(max(9.0, 2.4 * ncol), 9.0 + 2.6 * nrow_z),
-                         constrained_layout=True)
-    gs = fig.add_gridspec(1 + nrow_z, ncol, height_ratios=[3.4] + [1.0] * nrow_z)
-    ax = fig.add_subplot(gs[0, :])
+    fig, gs, ax, ncol = _map_and_panels(plt, len(k_all), fig)
     _draw_terrain(ax, heights, extent)
     xs, ys = _grid_xy(zones.shape[2:], extent)
     for k in k_all:
@@ -200,12 +209,7 @@ def plot_zone_boundaries(zones, heights, extent, *, times=None, kinds=None, acti
             ax.add_patch(plt.Circle((cx, cy), float(radius[k]), fill=False, ls="--",
                                     color=colour, lw=1.0))
         ax.plot([], [], color=colour, lw=2, label=name)
-    ax.set_xlim(extent[0], extent[1])
-    ax.set_ylim(extent[2], extent[3])
-    ax.set_aspect("equal")
-    ax.set_xlabel("x (km)")
-    ax.set_ylabel("y (km)")
-    ax.legend(loc="upper left", fontsize=8, framealpha=0.85)
+    finish_map_axes(ax, extent)
     t_end = "" if times is None else f" at t = {float(np.asarray(times)[-1]) * 60:.0f} min"
     ax.set_title("final no-fly zone boundaries (line), area swept over the horizon (fill)"
                  + (", R_max (dashed)" if radius is not None else ""), fontsize=9)
@@ -251,13 +255,7 @@ def plot_particle_tracks(tracks_x, tracks_y, heights, extent, *, n_tracks=25, ki
     ty = np.asarray(tracks_y, np.float64)
     k_all = [k for k in range(tx.shape[0]) if active is None or bool(active[k])]
     rng = np.random.default_rng(seed)
-    ncol = max(1, min(len(k_all), 6))
-    nrow_z = int(np.ceil(len(k_all) / ncol))
-    if fig is None:
-        fig = plt.figure(figsize=(max(9.0, 2.4 * ncol), 9.0 + 2.6 * nrow_z),
-                         constrained_layout=True)
-    gs = fig.add_gridspec(1 + nrow_z, ncol, height_ratios=[3.4] + [1.0] * nrow_z)
-    ax = fig.add_subplot(gs[0, :])
+    fig, gs, ax, ncol = _map_and_panels(plt, len(k_all), fig)
     _draw_terrain(ax, heights, extent)
     picks = {}
     for k in k_all:
@@ -267,12 +265,7 @@ def plot_particle_tracks(tracks_x, tracks_y, heights, extent, *, n_tracks=25, ki
             ax.plot(tx[k, :, p], ty[k, :, p], color=colour, lw=0.6, alpha=0.6)
         ax.plot(tx[k, -1, picks[k]], ty[k, -1, picks[k]], ".", ms=2, color=colour)
         ax.plot([], [], color=colour, lw=2, label=name)
-    ax.set_xlim(extent[0], extent[1])
-    ax.set_ylim(extent[2], extent[3])
-    ax.set_aspect("equal")
-    ax.set_xlabel("x (km)")
-    ax.set_ylabel("y (km)")
-    ax.legend(loc="upper left", fontsize=8, framealpha=0.85)
+    finish_map_axes(ax, extent)
     ax.set_title(f"{n_tracks} sampled particle tracks per threat (dots: final positions)",
                  fontsize=9)
     for n, k in enumerate(k_all):

@@ -9,10 +9,21 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["plot_scenario", "THREAT_COLOURS"]
+__all__ = ["plot_scenario", "finish_map_axes", "THREAT_COLOURS"]
 
 THREAT_COLOURS = {"radar": "tab:blue", "missile": "tab:red", "gun": "tab:orange"}
 PATH_COLOURS = ("magenta", "black", "cyan", "tab:purple", "tab:brown", "tab:gray")
+
+
+def finish_map_axes(ax, extent):
+    """Map-view axes in km: limits to ``extent = (x0, x1, y0, y1)``, equal aspect, labels,
+    legend in the upper left."""
+    ax.set_xlim(extent[0], extent[1])
+    ax.set_ylim(extent[2], extent[3])
+    ax.set_aspect("equal")
+    ax.set_xlabel("x (km)")
+    ax.set_ylabel("y (km)")
+    ax.legend(loc="upper left", fontsize=8, framealpha=0.85)
 
 
 def _terrain_extent(scenario):
@@ -85,12 +96,7 @@ def plot_scenario(scenario, paths=None, labels=None, title=None, fig=None):
             prof.fill_between(dist, 0, ground, color="saddlebrown", alpha=0.4, label="terrain")
             prof.plot(dist, ground + scenario.uah.h_safe, "k:", lw=0.8, label="terrain + H_safe")
         prof.plot(dist, dense[:, 2], color=colour, lw=1.8, label=lab)
-    ax.set_xlim(ext[0], ext[1])
-    ax.set_ylim(ext[2], ext[3])
-    ax.set_aspect("equal")
-    ax.set_xlabel("x (km)")
-    ax.set_ylabel("y (km)")
-    ax.legend(loc="upper left", fontsize=8, framealpha=0.85)
+    finish_map_axes(ax, ext)
     ax.set_title(title or f"{scenario.name}: terrain, threats (R_max), S and T")
     prof.set_xlabel("horizontal distance along the path (km)")
     prof.set_ylabel("altitude (m)")
