@@ -22,7 +22,6 @@ Results go to ``benchmarks/results/bench_forecast.json``.
 from __future__ import annotations
 
 import argparse
-import importlib
 import json
 import os
 import platform
@@ -35,12 +34,12 @@ import jax.numpy as jnp
 import numpy as np
 
 import uah_jax
+from uah_jax.threats import _forecast as fmod
 from uah_jax.threats.diffusion import diffuse
 from uah_jax.threats.distance import zone_distance_table
 from uah_jax.threats.grid_field import FAR_KM
 from uah_jax.threats.zones import no_fly_zones
 
-fmod = importlib.import_module("uah_jax.threats.forecast")
 RESULTS = os.path.join(os.path.dirname(__file__), "results", "bench_forecast.json")
 
 

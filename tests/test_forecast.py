@@ -1,6 +1,5 @@
 """Forecast pipeline: diffusion, zones, distance transforms, the gridded field and the cost."""
 
-import importlib
 import math
 import warnings
 
@@ -13,6 +12,7 @@ from scipy.signal import convolve2d
 
 import uah_jax
 from uah_jax.scenario import MotionParams, MotionTable, Scenario, TerrainSpec, Threat
+from uah_jax.threats import _forecast as fmod
 from uah_jax.threats.diffusion import diffuse, diffusion_kernel
 from uah_jax.threats.distance import (
     distance_transform,
@@ -21,9 +21,6 @@ from uah_jax.threats.distance import (
 )
 from uah_jax.threats.grid_field import FAR_KM
 from uah_jax.threats.zones import no_fly_zones, zone_boundary
-
-# The package re-exports the function `forecast`, which shadows the module's name.
-fmod = importlib.import_module("uah_jax.threats.forecast")
 
 # -- distance transform --------------------------------------------------------------
 

@@ -1,11 +1,11 @@
 """Ground threats: the motion model, Monte Carlo forecasts, no-fly zones, distance fields,
 and the fields the cost consumes (static and gridded)."""
 
+from uah_jax.threats._forecast import Forecast, ForecastConfig, default_horizon, forecast
 from uah_jax.threats.diffusion import diffuse, diffusion_kernel
 from uah_jax.threats.disc_field import DiscField, disc_field
 from uah_jax.threats.distance import distance_transform, distance_transform_full
 from uah_jax.threats.field import StaticField, ThreatField, static_field
-from uah_jax.threats.forecast import Forecast, ForecastConfig, default_horizon, forecast
 from uah_jax.threats.grid_field import GridField
 from uah_jax.threats.motion import (
     StepInfo,

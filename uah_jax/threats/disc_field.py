@@ -63,7 +63,7 @@ def disc_field(forecast, degree: int = 4) -> DiscField:
     """Fits a :class:`DiscField` to a forecast's zones (host-side NumPy).
 
     Args:
-        forecast: a :class:`~uah_jax.threats.forecast.Forecast`.
+        forecast: a :class:`~uah_jax.threats.Forecast`.
         degree: polynomial degree in time (>= 0; clipped to S - 1).
 
     Raises:

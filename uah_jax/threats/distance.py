@@ -204,7 +204,7 @@ def zone_distance_table(zones, origin, shape: tuple[int, int], cell_km, heights,
     node's terrain height (m), for zones held in crops; output in the cost's layout.
 
     The forecast keeps each (threat, slice) zone in a ``[C, C]`` crop at ``origin``
-    (zones are small; see :mod:`uah_jax.threats.forecast`). The same two exact passes as
+    (zones are small; see :mod:`uah_jax.threats._forecast`). The same two exact passes as
     :func:`distance_transform_full`, arranged for that case:
 
     1. row pass inside the crop (running max/min of the zone columns), extended to the

@@ -15,7 +15,7 @@ arrays ``[P]`` and returning ``[K, P]`` arrays (squared horizontal distance in k
 height in m; threats first so that the long point axis is the minor, vectorised one) is
 a threat field. The cost calls only that, so it never cares which kind it
 gets: :class:`StaticField` (threats that do not move: analytic distance to a point, a few
-flops) here, and the gridded forecast field of :mod:`uah_jax.threats.forecast`.
+flops) here, and the gridded forecast field of :mod:`uah_jax.threats._forecast`.
 Squared distances are returned because the cost compares ``d_b <= R_max`` as
 ``d_b^2 <= R_max^2`` and needs ``1/d_b`` as one ``rsqrt``.
 """

@@ -48,7 +48,7 @@ A threat's state is its position (x, y) km, its compass heading index h in 0..7
 
 Everything is a pure function of ``(key, state, params, terrain, t)``: one step jits, a
 trajectory is a ``lax.scan`` and particles/threats are ``vmap`` (see
-:mod:`uah_jax.threats.forecast`).
+:mod:`uah_jax.threats._forecast`).
 
 References: Wang et al., eqs. 2–16, Tables 1 and 3.
 """
