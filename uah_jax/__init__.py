@@ -13,6 +13,7 @@ from uah_jax.cost import (
     smooth_path_cost,
     smooth_path_objective,
 )
+from uah_jax.plan import Assessment, assess
 from uah_jax.scenario import (
     CostParams,
     MotionParams,
@@ -41,4 +42,5 @@ __all__ = [
     "forecast", "Forecast", "GridField", "DiscField",
     "Problem", "make_problem", "decode", "CostTerms", "cost_terms", "path_cost",
     "smooth_cost_terms", "smooth_path_cost", "path_objective", "smooth_path_objective",
+    "Assessment", "assess",
 ]
