@@ -33,8 +33,7 @@ import jax.numpy as jnp
 import numpy as np
 
 import uah_jax
-from uah_jax import optim
-from uah_jax.optim import testfns
+from uah_jax import optim, testfns
 
 RESULTS = Path(__file__).parent / "results" / "bench_optim.json"
 SN, ITERS, N_WAYPOINTS = 50, 200, 20

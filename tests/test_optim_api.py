@@ -1,4 +1,4 @@
-"""Registry-wide properties of the optimisers (SPEC §6, issue #4).
+"""Registry-wide properties of the optimisers (paper sec. 4; docs/model.md, optimisers).
 
 Every test loops over ``uah_jax.optim.ALGORITHMS`` with one tiny shared config, so each
 algorithm compiles once for ``solve`` and once for ``solve_many``.
@@ -9,8 +9,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from uah_jax import optim
-from uah_jax.optim import testfns
+from uah_jax import optim, testfns
 
 NAMES = sorted(optim.ALGORITHMS)
 D = 5
@@ -83,7 +82,7 @@ def test_evaluation_count_is_analytic(name, key):
     r = run(name, key)
     scouts = np.asarray(r.info.n_scouts)
     assert np.all(scouts >= 0) and np.all(scouts <= SN)
-    if optim.ALGORITHMS[name].family == "abc":
+    if optim.ALGORITHMS[name].run is optim.abc.run:
         assert np.all(scouts <= 1)  # canonical ABC: at most one scout per iteration
     expected = SN + ITERS * 2 * SN + int(scouts.sum())
     per_iter = np.diff(np.concatenate([[SN], np.asarray(r.info.n_evals)]))
@@ -190,7 +189,19 @@ def test_registry_names():
         (dict(colony_size=1), ValueError, r"`colony_size` \(=1\)"),
         (dict(max_iter=0), ValueError, r"`max_iter` \(=0\)"),
         (dict(max_evals=5), ValueError, r"`max_evals` \(=5\)"),
-        (dict(tau1=0.5), TypeError, r"unknown config"),
+        (dict(tau1=0.5), TypeError, r"unknown option\(s\) \['tau1'\] for 'abc'; accepted: "
+                                    r"\['colony_size', 'max_iter', 'limit'"),
+        (dict(limit=-1), ValueError, r"`limit` \(=-1\) must be >= 0"),
+        (dict(limit=2.5), ValueError, r"`limit` \(=2.5\) must be an integer"),
+        (dict(name="cts-abc", tau1=float("nan")), ValueError, r"`tau1` \(=nan\) must be finite"),
+        (dict(name="cts-abc", tau2="big"), TypeError, r"`tau2` \(='big'\) must be a real"),
+        (dict(rtol=-1.0), ValueError, r"`rtol` \(=-1.0\) must be >= 0"),
+        (dict(name="abc+refine", refine_lr=0.0), ValueError, r"`refine_lr` \(=0.0\) must be > 0"),
+        (dict(name="cts-abc", variant="anchored"), TypeError, r"unknown option\(s\) \['variant'\]"),
+        (dict(init=lambda k, lo, hi, n, d: jnp.zeros((n + 1, D))), ValueError,
+         r"`init` must return shape \(10, 5\)"),
+        (dict(init=lambda k, lo, hi: jnp.zeros((5, D))), TypeError,
+         r"`init` must accept \(key, lower, upper, colony_size, data\)"),
         (dict(name="cts-abc", m=10), ValueError, r"`m` \(=10\)"),
         (dict(lower=UPPER), ValueError, r"`lower` must be < `upper`"),
         (dict(lower=-jnp.ones(D + 1)), ValueError, r"same length"),
@@ -229,3 +240,133 @@ def test_solve_many_chunked_matches_unchunked(key):
     with pytest.raises(ValueError, match=r"`chunk_size` \(=0\)"):
         optim.solve_many("abc", keys, counted_sphere, LOWER, UPPER, data=SHIFT, chunk_size=0,
                          **config("abc"))
+
+
+# ------------------------------------------------------------ registry and traced params
+
+
+def test_registry_options_derive_from_config_and_params_fields():
+    """The accepted options are the config and params classes' fields (no hand-kept list)."""
+    import dataclasses
+
+    for name, algo in optim.ALGORITHMS.items():
+        fields = {f.name for f in dataclasses.fields(algo.config)} - {"variant"}
+        fields |= set(algo.params._fields)
+        assert fields <= set(algo.options), name
+        assert ("refine_steps" in algo.options) == name.endswith("+refine")
+    assert "tau1" in optim.ALGORITHMS["cts-abc"].options
+    assert "tau1" not in optim.ALGORITHMS["abc"].options
+
+
+def test_configs_validate_themselves():
+    """A misspelt variant no longer runs "anchored" silently: the config names it."""
+    with pytest.raises(ValueError, match=r"`variant` \(='anchord'\) must be one of "
+                                         r"\['paper', 'anchored'\]"):
+        optim.CTSConfig(variant="anchord")
+    with pytest.raises(ValueError, match=r"`m` \(=3\) must be in \[1, 2\]"):
+        optim.CTSConfig(colony_size=3, m=3)
+    with pytest.raises(TypeError, match=r"`colony_size` \(=2.5\) must be an integer"):
+        optim.ABCConfig(colony_size=2.5)
+
+
+def _fresh_sphere(counter):
+    """A new shifted-sphere function object that counts its traces in ``counter``."""
+
+    def sphere(x, shift):
+        counter["n"] += 1
+        return jnp.sum((x - shift) ** 2)
+
+    return sphere
+
+
+@pytest.mark.parametrize(("name", "param", "values"), [
+    ("cts-abc-anchored", "tau1", (0.3, 0.5, 0.7)),
+    ("cts-abc", "tau2", (0.1, 0.4, 0.9)),
+    ("abc", "limit", (1, 5, 50)),
+    ("abc+refine", "refine_lr", (1e-3, 1e-2, 3e-2)),
+])
+def test_numeric_params_reuse_the_compiled_program(name, param, values, key):
+    """A Python loop over a numeric parameter compiles once, and the values matter."""
+    import chex
+
+    def go(fn, v):
+        return optim.solve(name, key, fn, LOWER, UPPER, data=SHIFT, **config(name),
+                           **{param: v})
+
+    counter = {"n": 0}
+    first = go(_fresh_sphere(counter), values[0])
+    per_compile = counter["n"]  # the shape check and the one compilation
+    assert per_compile > 0
+    # A new function object, then new values for it: no trace beyond the first
+    # compilation (chex counts the traces and raises past ``n``).
+    chex.clear_trace_counter()
+    checked = chex.assert_max_traces(_fresh_sphere({"n": 0}), n=per_compile)
+    outs = [go(checked, v) for v in values]
+    np.testing.assert_array_equal(np.asarray(outs[0].history), np.asarray(first.history))
+    assert len({float(o.history[-1]) for o in outs} | {float(o.best_x[0]) for o in outs}) > 1
+
+
+def test_vmap_over_tau1_is_one_program_and_equals_the_loop(key):
+    """``jax.vmap`` over ``tau1`` (the issue's example) runs and matches a loop of solves."""
+    taus = jnp.asarray([0.3, 0.5, 0.7])
+
+    def best(t):
+        return optim.solve("cts-abc-anchored", key, testfns.sphere, LOWER, UPPER, data=SHIFT,
+                           colony_size=SN, max_iter=ITERS, tau1=t).best_f
+
+    swept = jax.jit(jax.vmap(best))(taus)
+    loop = [float(best(float(t))) for t in taus]
+    np.testing.assert_allclose(np.asarray(swept), loop, rtol=1e-5, atol=1e-6)
+    assert len(set(loop)) == 3
+
+
+def test_vmap_over_limit(key):
+    limits = jnp.asarray([0, 3, 100])
+    f = jax.vmap(lambda lim: optim.solve("abc", key, testfns.sphere, LOWER, UPPER, data=SHIFT,
+                                         colony_size=SN, max_iter=ITERS, limit=lim))
+    r = f(limits)
+    scouts = np.asarray(r.info.n_scouts).sum(axis=1)
+    assert scouts[0] > scouts[1] >= scouts[2] == 0  # limit 0 fires a scout every iteration
+
+
+# ------------------------------------------------------------------------ the init hook
+
+
+def _shifted_init(key, lower, upper, colony_size, data):
+    """A colony around the (traced) shift, for the hook tests."""
+    return data + 0.1 * jax.random.normal(key, (colony_size, lower.shape[0]))
+
+
+def test_default_init_is_eq38_bit_for_bit(key):
+    """``init=uniform_init`` (eq. 38 spelled out) gives exactly the default colony."""
+    for name in ("abc", "cts-abc"):
+        a = optim.solve(name, key, testfns.sphere, LOWER, UPPER, data=SHIFT, **config(name))
+        b = optim.solve(name, key, testfns.sphere, LOWER, UPPER, data=SHIFT, **config(name),
+                        init=optim.uniform_init)
+        np.testing.assert_array_equal(np.asarray(a.history), np.asarray(b.history))
+        np.testing.assert_array_equal(np.asarray(a.best_x), np.asarray(b.best_x))
+
+
+@pytest.mark.parametrize("name", ["abc", "cts-abc-anchored+refine"])
+def test_init_hook_is_deterministic_and_counted(name, key):
+    cfg = config(name)
+    a = optim.solve(name, key, testfns.sphere, LOWER, UPPER, data=SHIFT, init=_shifted_init,
+                    **cfg)
+    b = optim.solve(name, key, testfns.sphere, LOWER, UPPER, data=SHIFT, init=_shifted_init,
+                    **cfg)
+    np.testing.assert_array_equal(np.asarray(a.history), np.asarray(b.history))
+    scouts = int(np.asarray(a.info.n_scouts).sum())
+    steps = STEPS if name.endswith("+refine") else 0
+    assert int(a.n_evals) == SN + 2 * SN * ITERS + scouts + steps
+    # The initial colony sits at the shift: the first best is far below a uniform colony's.
+    u = optim.solve(name, key, testfns.sphere, LOWER, UPPER, data=SHIFT, **cfg)
+    assert float(a.history[0]) < 0.1 * float(u.history[0])
+
+
+def test_init_hook_output_is_clipped_to_the_box(key):
+    def outside(key, lower, upper, n, data):
+        return jnp.full((n, lower.shape[0]), 100.0)
+
+    r = optim.solve("abc", key, testfns.sphere, LOWER, UPPER, data=SHIFT, init=outside,
+                    colony_size=SN, max_iter=1)
+    assert float(jnp.max(r.best_x)) <= 5.0

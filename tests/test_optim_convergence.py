@@ -14,8 +14,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from uah_jax import optim
-from uah_jax.optim import testfns
+from uah_jax import optim, testfns
 
 PLACES = ("origin", "shifted")
 

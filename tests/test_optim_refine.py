@@ -6,8 +6,7 @@ import numpy as np
 import optax
 import pytest
 
-from uah_jax import optim
-from uah_jax.optim import testfns
+from uah_jax import optim, testfns
 
 D = 6
 LOWER, UPPER = testfns.box("rosenbrock", D)

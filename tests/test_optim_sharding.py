@@ -12,7 +12,7 @@ SCRIPT = textwrap.dedent(
     import json
     import jax, jax.numpy as jnp, numpy as np
     from uah_jax import optim
-    from uah_jax.optim import testfns
+    from uah_jax import testfns
     assert len(jax.devices()) == 2, jax.devices()
     lo, hi = testfns.box("sphere", 4)
     shift = testfns.default_shift("sphere", 4)

@@ -21,12 +21,13 @@ from __future__ import annotations
 
 import dataclasses
 from collections.abc import Callable
-from typing import Any
+from typing import Any, NamedTuple
 
 import jax
 import jax.numpy as jnp
 
 from uah_jax.optim import colony
+from uah_jax.optim._checks import check_int, check_number
 from uah_jax.optim.colony import ColonyState, Info
 
 Array = jax.Array
@@ -34,37 +35,42 @@ Array = jax.Array
 
 @dataclasses.dataclass(frozen=True)
 class ABCConfig:
-    """Static configuration of the canonical ABC.
+    """Static (shape-setting) configuration of the canonical ABC; validated on creation.
 
     Attributes:
         colony_size: SN, number of food sources (= employed = onlooker bees). >= 2.
-        max_iter: iterations (scan length). ``None``: 200, or derived from
-            ``max_evals`` when that is given (the fewest iterations that can spend it).
-        limit: abandonment threshold on the trial counter (Table 4: 5).
-        max_evals: optional budget of objective evaluations (init included).
+        max_iter: iterations (the scan length). >= 1.
     """
 
     colony_size: int = 50
-    max_iter: int | None = None
-    limit: int = 5
-    max_evals: int | None = None
+    max_iter: int = 200
+
+    def __post_init__(self):
+        check_int("colony_size", self.colony_size, 2)
+        check_int("max_iter", self.max_iter, 1)
 
     @property
     def n_iter(self) -> int:
-        return n_iter_for(self.colony_size, self.max_iter, self.max_evals)
+        return self.max_iter
 
 
-def n_iter_for(colony_size: int, max_iter: int | None, max_evals: int | None) -> int:
-    """Scan length: ``max_iter``, else 200, else enough to spend ``max_evals``.
+class ABCParams(NamedTuple):
+    """Numeric parameters of the canonical ABC: traced, so sweeps ``vmap`` over them and a
+    new value reuses the compiled program (evosax's ``Params`` idea).
 
-    Every iteration costs at least ``2 SN`` evaluations, so
-    ``ceil((max_evals - SN) / (2 SN))`` iterations always exhaust the budget.
+    Attributes:
+        limit: abandonment threshold on the trial counter (eq. 45; Table 4: 5). An
+            integer >= 0.
     """
-    if max_iter is not None:
-        return max_iter
-    if max_evals is None:
-        return 200
-    return max(1, -(-(max_evals - colony_size) // (2 * colony_size)))
+
+    limit: Any = 5
+
+    def checked(self, dtype: Any = None) -> ABCParams:
+        """Validated (concrete values only) and cast to arrays (``dtype`` unused: the
+        only field is an integer)."""
+        del dtype
+        check_number("limit", self.limit, 0, integer=True)
+        return ABCParams(jnp.asarray(self.limit).astype(jnp.int32))
 
 
 def abc_move(x: Array, src: Array, k: Array, j: Array, phi: Array) -> Array:
@@ -109,6 +115,7 @@ def step(
     upper: Array,
     data: Any,
     config: ABCConfig,
+    params: ABCParams,
     budget: Any = None,
 ) -> tuple[ColonyState, Array]:
     """One ABC iteration (employed, onlooker, scout); returns (state, n_scouts)."""
@@ -138,7 +145,7 @@ def step(
     f_new = colony.evaluate(objective, new, data)
     fire = (
         (order == s)
-        & (state.trials[s] >= config.limit)
+        & (state.trials[s] >= params.limit)
         & colony.budget_mask(state.n_evals, jnp.zeros((), jnp.int32), budget)
     )
     state = colony.replace(state, jnp.broadcast_to(new, state.x.shape),
@@ -154,7 +161,9 @@ def run(
     upper: Array,
     data: Any = None,
     config: ABCConfig = ABCConfig(),
+    params: ABCParams | None = None,
     budget: Any = None,
+    init: Callable | None = None,
 ) -> tuple[ColonyState, Info]:
     """Run the canonical ABC: one ``lax.scan`` over ``config.n_iter`` iterations.
 
@@ -163,19 +172,21 @@ def run(
         objective: ``[D] -> []`` (or ``([D], data) -> []``).
         lower, upper: ``[D]`` box.
         data: optional pytree passed to the objective.
-        config: :class:`ABCConfig`.
-        budget: evaluation budget, overriding ``config.max_evals``; may be a traced
-            int32 scalar (so sweeping budgets at a fixed ``max_iter`` does not recompile).
+        config: static :class:`ABCConfig`.
+        params: numeric :class:`ABCParams` (may be traced); ``None``: the defaults.
+        budget: optional evaluation budget (init included); may be a traced int32
+            scalar (so sweeping budgets at a fixed ``max_iter`` does not recompile).
+        init: initial-colony hook ``init(key, lower, upper, SN, data) -> [SN, D]``;
+            ``None`` is eq. 38.
 
     Returns:
         Final :class:`ColonyState` and stacked :class:`Info` (``[n_iter]``).
     """
-
-    budget = config.max_evals if budget is None else budget
+    params = (ABCParams() if params is None else params).checked()
 
     def _step(state, k, t):
         return step(state, k, t, objective=objective, lower=lower, upper=upper, data=data,
-                    config=config, budget=budget)
+                    config=config, params=params, budget=budget)
 
     return colony.run_colony(_step, key, objective, lower, upper, data, config.colony_size,
-                             config.n_iter)
+                             config.n_iter, init)

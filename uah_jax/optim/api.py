@@ -1,11 +1,21 @@
-"""Registry and front door of the optimisers: ``solve``, ``solve_many``, ``ALGORITHMS``.
+"""Front door of the optimisers: ``solve`` and ``solve_many`` over the registry.
 
-``solve(name, key, objective, lower, upper, data=None, **config)`` runs one registered
-algorithm; ``solve_many`` runs a batch of keys in one compiled program (``vmap``),
-optionally split over devices. Both jit one pure function with the objective, the
-surrogate and the config as static arguments (functions hash by identity: pass
-module-level functions, not fresh lambdas) and ``key``, ``lower``, ``upper``, ``data`` as
-traced arguments, so new data of the same shapes reuses the compiled program.
+``solve(name, key, objective, lower, upper, data=None, **options)`` runs one registered
+algorithm (:data:`~uah_jax.optim.registry.ALGORITHMS`); ``solve_many`` runs a batch of
+keys in one compiled program (``vmap``), optionally split over devices. Options split
+in two, as evosax does with ``Params``:
+
+* **static** (shape-setting; a new value compiles a new program): ``colony_size``,
+  ``max_iter``, ``m``, ``refine_steps``, and the functions ``objective``, ``smooth``,
+  ``init`` and ``optimizer`` (hashed by identity: pass module-level functions and
+  reuse optimiser objects, not fresh lambdas);
+* **numeric** (traced; a new value reuses the program and ``jax.vmap`` can sweep
+  them): ``limit``, ``tau1``, ``tau2``, ``rtol``, ``atol``, ``refine_lr``,
+  ``temperature`` and the ``max_evals`` budget (its scan length, when it sets one, is
+  static).
+
+``key``, ``lower``, ``upper`` and ``data`` are traced too, so a new forecast or start
+point of the same shapes reuses the compiled program.
 """
 
 from __future__ import annotations
@@ -20,9 +30,17 @@ import jax.numpy as jnp
 import numpy as np
 from jax.sharding import Mesh, PartitionSpec
 
-from uah_jax.optim import abc, cts_abc
-from uah_jax.optim.colony import Info
-from uah_jax.optim.refine import _check_box, default_optimizer, refine_core, temperatures
+from uah_jax.optim import registry
+from uah_jax.optim._checks import (
+    as_keys,
+    check_box,
+    check_init,
+    check_int,
+    check_number,
+    check_objective,
+)
+from uah_jax.optim._refine import default_optimizer, refine_core, temperatures
+from uah_jax.optim.colony import Info, n_iter_for
 
 Array = jax.Array
 
@@ -52,42 +70,25 @@ class Result(NamedTuple):
 
 
 @dataclasses.dataclass(frozen=True)
-class Algorithm:
-    """A registry entry: colony family, variant, and whether refinement follows."""
-
-    name: str
-    family: str  # "abc" | "cts"
-    variant: str | None = None
-    refine: bool = False
-
-
-ALGORITHMS: dict[str, Algorithm] = {
-    a.name: a
-    for a in (
-        Algorithm("abc", "abc"),
-        Algorithm("cts-abc", "cts", "paper"),
-        Algorithm("cts-abc-anchored", "cts", "anchored"),
-        Algorithm("abc+refine", "abc", None, True),
-        Algorithm("cts-abc+refine", "cts", "paper", True),
-        Algorithm("cts-abc-anchored+refine", "cts", "anchored", True),
-    )
-}
-
-_COMMON = ("colony_size", "max_iter", "limit", "max_evals", "rtol", "atol")
-_CTS = ("tau1", "tau2", "m")
-_REFINE = ("smooth", "refine_steps", "refine_lr", "temperature", "optimizer")
-
-
-@dataclasses.dataclass(frozen=True)
 class _Static:
     """Everything that shapes the compiled program (hashable)."""
 
-    colony: abc.ABCConfig | cts_abc.CTSConfig
+    run: Callable
+    config: Any
     refine_steps: int = 0
-    refine_lr: float = 1e-2
     optimizer: Any = None
-    rtol: float = 1e-3
-    atol: float = 1e-12
+    init: Callable | None = None
+
+
+class _Numbers(NamedTuple):
+    """Everything numeric that reaches the program as data (traced)."""
+
+    params: Any
+    rtol: Array
+    atol: Array
+    refine_lr: Array
+    temps: Array | None
+    budget: Array
 
 
 def converged_at(history: Array, rtol: float = 1e-3, atol: float = 1e-12) -> Array:
@@ -101,95 +102,88 @@ def converged_at(history: Array, rtol: float = 1e-3, atol: float = 1e-12) -> Arr
 
 # ------------------------------------------------------------------------------- config
 
+_NO_BUDGET = 2**31 - 1
 
-def _make_static(name: str, config: dict) -> tuple[Algorithm, _Static, Callable | None, Any, Any]:
-    if name not in ALGORITHMS:
-        raise ValueError(f"`name` (={name!r}) must be one of {sorted(ALGORITHMS)}")
-    algo = ALGORITHMS[name]
-    allowed = _COMMON + (_CTS if algo.family == "cts" else ()) + (_REFINE if algo.refine else ())
-    unknown = sorted(set(config) - set(allowed))
+
+def _split_options(name: str, options: dict, lower: Array, data: Any):
+    """Validates the options of entry ``name``; returns (static, numbers, smooth)."""
+    algo = registry.get(name)
+    unknown = sorted(set(options) - set(algo.options))
     if unknown:
-        raise TypeError(f"unknown config for {name!r}: {unknown}; accepted: {list(allowed)}")
-    cfg = dict(config)
-    rtol = float(cfg.pop("rtol", 1e-3))
-    atol = float(cfg.pop("atol", 1e-12))
-    smooth = cfg.pop("smooth", None)
-    refine_steps = int(cfg.pop("refine_steps", 100)) if algo.refine else 0
-    refine_lr = float(cfg.pop("refine_lr", 1e-2))
-    temperature = cfg.pop("temperature", None)
-    optimizer = cfg.pop("optimizer", None)
-
-    sn = int(cfg.get("colony_size", 50))
-    max_iter = cfg.get("max_iter")
-    max_evals = cfg.get("max_evals")
-    limit = cfg.get("limit", 5)
-    if sn < (3 if algo.family == "cts" else 2):
-        raise ValueError(f"`colony_size` (={sn}) must be >= {3 if algo.family == 'cts' else 2}")
-    if max_iter is not None and int(max_iter) < 1:
-        raise ValueError(f"`max_iter` (={max_iter}) must be >= 1")
-    if int(limit) < 0:
-        raise ValueError(f"`limit` (={limit}) must be >= 0")
-    if algo.refine and refine_steps < 1:
-        raise ValueError(f"`refine_steps` (={refine_steps}) must be >= 1")
+        raise TypeError(f"unknown option(s) {unknown} for {name!r}; accepted: "
+                        f"{list(algo.options)}")
+    opts = dict(options)
+    cfg_kw = {k: opts.pop(k) for k in algo.config_options if k in opts}
+    prm_kw = {k: opts.pop(k) for k in algo.param_options if k in opts}
+    sn = check_int("colony_size", cfg_kw.get("colony_size", 50), 2)
+    refine_steps = 0
+    if algo.refine:
+        refine_steps = check_int("refine_steps", opts.pop("refine_steps", 100), 1)
+    max_iter = cfg_kw.get("max_iter")
+    if max_iter is not None:
+        check_int("max_iter", max_iter, 1)
+    max_evals = opts.pop("max_evals", None)
+    budget = None
     if max_evals is not None:
-        max_evals = int(max_evals)
-        need = sn + refine_steps + 1
-        if max_evals < need:
-            raise ValueError(
-                f"`max_evals` (={max_evals}) must be >= colony_size + refine_steps + 1 "
-                f"(={need})"
-            )
-    # Refinement's exact evaluations come out of the same budget. The budget itself is
-    # a traced argument; only the scan length it implies is static.
-    budget = None if max_evals is None else max_evals - refine_steps
-    cfg["max_iter"] = abc.n_iter_for(sn, None if max_iter is None else int(max_iter), budget)
-    cfg["max_evals"] = None
-    cfg["colony_size"] = sn
-    if algo.family == "abc":
-        colony_cfg = abc.ABCConfig(**cfg)
-    else:
-        m = int(cfg.get("m", 5))
-        if not 1 <= m <= sn - 1:
-            raise ValueError(f"`m` (={m}) must be in [1, colony_size - 1] (= [1, {sn - 1}])")
-        colony_cfg = cts_abc.CTSConfig(**cfg, variant=algo.variant)
-    static = _Static(colony_cfg, refine_steps, refine_lr, optimizer, rtol, atol)
-    return algo, static, smooth, temperature, budget
+        max_evals = check_int("max_evals", max_evals, sn + refine_steps + 1)
+        # Refinement's exact evaluations come out of the same budget. The budget itself
+        # is traced; only the scan length it implies (without max_iter) is static.
+        budget = max_evals - refine_steps
+    cfg_kw["max_iter"] = n_iter_for(sn, max_iter, budget)
+    config = algo.config(**cfg_kw, **dict(algo.fixed))
+    params = algo.params(**prm_kw).checked(lower.dtype)
+    rtol = check_number("rtol", opts.pop("rtol", 1e-3), 0.0)
+    atol = check_number("atol", opts.pop("atol", 1e-12), 0.0)
+    init = opts.pop("init", None)
+    check_init(init, lower, sn, data)
+    smooth = opts.pop("smooth", None)
+    lr = check_number("refine_lr", opts.pop("refine_lr", 1e-2), 0.0, lo_open=True)
+    temperature = opts.pop("temperature", None)
+    optimizer = opts.pop("optimizer", None)
+    assert not opts, opts  # every accepted option was consumed above
+    temps = temperatures(temperature, refine_steps, lower.dtype) if algo.refine else None
+    static = _Static(algo.run, config, refine_steps, optimizer, init)
+    numbers = _Numbers(
+        params, jnp.asarray(rtol, lower.dtype), jnp.asarray(atol, lower.dtype),
+        jnp.asarray(lr, lower.dtype), temps,
+        jnp.asarray(_NO_BUDGET if budget is None else budget, jnp.int32))
+    return static, numbers, smooth
 
 
 # --------------------------------------------------------------------------------- core
 
 
-def _solve_core(key, lower, upper, data, temps, budget, *, algo, objective, smooth,
-                static) -> Result:
-    module = abc if algo.family == "abc" else cts_abc
-    state, info = module.run(key, objective, lower, upper, data, static.colony, budget)
+def _solve_core(key, lower, upper, data, nums: _Numbers, *, objective, smooth,
+                static: _Static) -> Result:
+    state, info = static.run(key, objective, lower, upper, data, static.config, nums.params,
+                             nums.budget, static.init)
     best_x, best_f, history = state.best_x, state.best_f, info.best_f
     n_evals, n_grads = state.n_evals, jnp.zeros((), jnp.int32)
-    if algo.refine:
-        opt = static.optimizer or default_optimizer(static.refine_steps, static.refine_lr)
+    if static.refine_steps:
+        opt = static.optimizer or default_optimizer(static.refine_steps, nums.refine_lr)
         r = refine_core(objective, smooth, opt, static.refine_steps, best_x, best_f,
-                        lower, upper, data, temps)
+                        lower, upper, data, nums.temps)
         best_x, best_f = r.x, r.f
         history = jnp.concatenate([history, r.history])
         n_evals, n_grads = n_evals + r.n_evals, r.n_grads
     return Result(best_x, best_f, history, n_evals, n_grads,
-                  converged_at(history, static.rtol, static.atol), info)
+                  converged_at(history, nums.rtol, nums.atol), info)
 
 
-_STATIC = ("algo", "objective", "smooth", "static")
+_STATIC = ("objective", "smooth", "static")
 
 
 @functools.partial(jax.jit, static_argnames=_STATIC)
-def _solve_jit(key, lower, upper, data, temps, budget, **kw):
-    return _solve_core(key, lower, upper, data, temps, budget, **kw)
+def _solve_jit(key, lower, upper, data, nums, **kw):
+    return _solve_core(key, lower, upper, data, nums, **kw)
 
 
 def _batched(kw: dict, chunk: int | None) -> Callable:
-    """``f(keys [B], lower, upper, data, temps, budget)`` -> Result ``[B]``: one ``vmap``,
+    """``f(keys [B], lower, upper, data, nums)`` -> Result ``[B]``: one ``vmap``,
     or, with ``chunk``, a ``lax.map`` over padded chunks of ``chunk`` seeds (bounded
     memory: large batches stay in cache)."""
     core = functools.partial(_solve_core, **kw)
-    vm = jax.vmap(core, in_axes=(0, None, None, None, None, None))
+    vm = jax.vmap(core, in_axes=(0, None, None, None, None))
     if chunk is None:
         return vm
 
@@ -207,80 +201,31 @@ def _batched(kw: dict, chunk: int | None) -> Callable:
 
 
 @functools.partial(jax.jit, static_argnames=(*_STATIC, "chunk"))
-def _solve_many_jit(keys, lower, upper, data, temps, budget, *, chunk, **kw):
-    return _batched(kw, chunk)(keys, lower, upper, data, temps, budget)
+def _solve_many_jit(keys, lower, upper, data, nums, *, chunk, **kw):
+    return _batched(kw, chunk)(keys, lower, upper, data, nums)
 
 
 @functools.partial(jax.jit, static_argnames=(*_STATIC, "mesh", "chunk"))
-def _solve_sharded_jit(keys, lower, upper, data, temps, budget, *, mesh, chunk, **kw):
+def _solve_sharded_jit(keys, lower, upper, data, nums, *, mesh, chunk, **kw):
     rep = PartitionSpec()
     fn = jax.shard_map(
         _batched(kw, chunk),
         mesh=mesh,
-        in_specs=(PartitionSpec("seeds"), rep, rep, rep, rep, rep),
+        in_specs=(PartitionSpec("seeds"), rep, rep, rep, rep),
         out_specs=PartitionSpec("seeds"),
         check_vma=False,
     )
-    return fn(keys, lower, upper, data, temps, budget)
+    return fn(keys, lower, upper, data, nums)
 
 
 # ------------------------------------------------------------------------------ helpers
 
 
-def _as_keys(key: Any, batched: bool) -> Array:
-    key = jnp.asarray(key) if not isinstance(key, jax.Array) else key
-    if not jnp.issubdtype(key.dtype, jax.dtypes.prng_key):
-        if key.dtype == jnp.uint32 and key.shape[-1:] == (2,):
-            key = jax.random.wrap_key_data(key)
-        else:
-            raise TypeError(
-                f"`key` must be a typed key (jax.random.key) or raw uint32 [..., 2], got "
-                f"dtype {key.dtype} shape {key.shape}"
-            )
-    want = 1 if batched else 0
-    if key.ndim != want:
-        arg = "keys" if batched else "key"
-        raise ValueError(f"`{arg}` must have {want} key dimension(s), got shape {key.shape}")
-    return key
-
-
-def _check_bounds(lower: Array, upper: Array) -> None:
-    if isinstance(lower, jax.core.Tracer) or isinstance(upper, jax.core.Tracer):
-        return
-    lo, hi = np.asarray(lower), np.asarray(upper)
-    if not (np.all(np.isfinite(lo)) and np.all(np.isfinite(hi))):
-        raise ValueError(f"`lower`/`upper` must be finite, got {lo} / {hi}")
-    if not np.all(lo < hi):
-        bad = np.flatnonzero(~(lo < hi))
-        raise ValueError(f"`lower` must be < `upper` in every dimension; fails at {bad}")
-
-
-def _check_objective(objective: Callable, lower: Array, data: Any) -> None:
-    probe = jax.ShapeDtypeStruct(lower.shape, lower.dtype)
-    try:
-        out = jax.eval_shape(objective, probe) if data is None else jax.eval_shape(
-            objective, probe, data)
-    except TypeError as e:
-        raise TypeError(
-            f"`objective` must accept ({'x' if data is None else 'x, data'}); calling it "
-            f"failed with: {e}"
-        ) from e
-    if getattr(out, "shape", None) != ():
-        raise ValueError(f"`objective` must return a scalar, got shape {out.shape}")
-
-
-_NO_BUDGET = 2**31 - 1
-
-
-def _prepare(name, objective, lower, upper, data, config):
-    algo, static, smooth, temperature, budget = _make_static(name, config)
-    lower, upper = _check_box(lower, upper)
-    _check_bounds(lower, upper)
-    _check_objective(objective, lower, data)
-    temps = temperatures(temperature, static.refine_steps, lower.dtype) if algo.refine else None
-    kw = dict(algo=algo, objective=objective, smooth=smooth, static=static)
-    budget = jnp.asarray(_NO_BUDGET if budget is None else budget, jnp.int32)
-    return lower, upper, temps, budget, kw
+def _prepare(name, objective, lower, upper, data, options):
+    lower, upper = check_box(lower, upper)
+    check_objective(objective, lower, data)
+    static, nums, smooth = _split_options(name, options, lower, data)
+    return lower, upper, nums, dict(objective=objective, smooth=smooth, static=static)
 
 
 # ----------------------------------------------------------------------------- public
@@ -288,7 +233,7 @@ def _prepare(name, objective, lower, upper, data, config):
 
 def solve(
     name: str, key: Array, objective: Callable, lower: Any, upper: Any, *, data: Any = None,
-    **config: Any,
+    **options: Any,
 ) -> Result:
     """Minimise ``objective`` over the box with a registered algorithm.
 
@@ -301,65 +246,75 @@ def solve(
         lower, upper: ``[D]`` finite bounds, ``lower < upper``.
         data: optional pytree passed to the objective as a traced argument: new data of
             the same shapes reuses the compiled program.
-        **config: ``colony_size`` (50), ``max_iter`` (200, or derived from ``max_evals``),
-            ``limit`` (5), ``max_evals`` (None), ``rtol`` (1e-3) / ``atol`` (1e-12) of
-            ``converged_at``; CTS-ABC: ``tau1`` (0.7), ``tau2`` (0.4), ``m`` (5);
-            ``+refine``: ``smooth`` (the objective), ``refine_steps`` (100), ``refine_lr``
-            (1e-2), ``temperature`` (None, scalar or ``(start, end)``), ``optimizer``.
-            With ``max_evals`` the refinement's exact evaluations come out of the budget.
+        **options: the entry's accepted options (``ALGORITHMS[name].options``).
+            Static: ``colony_size`` (50), ``max_iter`` (200, or derived from
+            ``max_evals``), CTS-ABC ``m`` (5), ``init`` (None: eq. 38's uniform colony;
+            else ``init(key, lower, upper, colony_size, data) -> [SN, D]``, clipped to
+            the box; ``data`` is None without data), ``+refine``: ``refine_steps``
+            (100), ``smooth`` (the objective), ``optimizer`` (Adam with cosine decay).
+            Numeric (traced: may be a tracer, e.g. under ``jax.vmap``): ``limit`` (5),
+            CTS-ABC ``tau1`` (0.7) and ``tau2`` (0.4), ``max_evals`` (None; the
+            refinement's exact evaluations come out of it), ``rtol`` (1e-3) / ``atol``
+            (1e-12) of ``converged_at``, ``+refine``: ``refine_lr`` (1e-2),
+            ``temperature`` (None, scalar or ``(start, end)``).
 
     Returns:
         :class:`Result`.
 
     Raises:
-        ValueError: bad name, bounds or config values. TypeError: unknown config keys.
+        ValueError: a bad name, bounds or option value (the message names the argument
+            and the accepted values). TypeError: an unknown option, or an objective or
+            ``init`` with the wrong signature.
 
     Examples:
-        >>> from uah_jax.optim import solve, testfns
-        >>> r = solve("abc", jax.random.key(0), testfns.sphere, -5 * jnp.ones(10),
-        ...           5 * jnp.ones(10), max_iter=100)
+        >>> from uah_jax import optim, testfns
+        >>> r = optim.solve("abc", jax.random.key(0), testfns.sphere, -5 * jnp.ones(10),
+        ...                 5 * jnp.ones(10), max_iter=100)
+        >>> sweep = jax.vmap(lambda t: optim.solve(
+        ...     "cts-abc-anchored", key, testfns.sphere, lo, hi, tau1=t).best_f)
+        >>> sweep(jnp.array([0.3, 0.5, 0.7]))      # one compiled program
     """
-    key = _as_keys(key, batched=False)
-    lower, upper, temps, budget, kw = _prepare(name, objective, lower, upper, data, config)
-    return _solve_jit(key, lower, upper, data, temps, budget, **kw)
+    key = as_keys(key, batched=False)
+    lower, upper, nums, kw = _prepare(name, objective, lower, upper, data, options)
+    return _solve_jit(key, lower, upper, data, nums, **kw)
 
 
 def solve_many(
     name: str, keys: Array, objective: Callable, lower: Any, upper: Any, *, data: Any = None,
     devices: int | str | Sequence[Any] | None = None, chunk_size: int | None = None,
-    **config: Any,
+    **options: Any,
 ) -> Result:
     """:func:`solve` for a batch of keys ``[B]`` in one compiled program (``vmap``).
 
     Args:
-        name, objective, lower, upper, data, config: as in :func:`solve` (shared by all).
+        name, objective, lower, upper, data, options: as in :func:`solve` (shared by
+            all).
         keys: ``[B]`` typed keys, e.g. ``jax.random.split(key, B)``.
         devices: ``None`` (one device, plain ``vmap``), ``"all"`` (every local device),
             an int (the first n devices) or a sequence of devices: the batch is padded to
             a multiple of the device count, split with ``jax.shard_map`` and the padding
             dropped, so any B works on any number of devices.
         chunk_size: ``None`` vmaps the whole batch (per device) at once; an int runs it
-            as a ``lax.map`` over chunks of that many seeds (memory stays bounded; on the
-            2-core CPU, Map 1 at 1000 seeds runs ~2x faster per seed with chunks of 100).
+            as a ``lax.map`` over chunks of that many seeds (memory stays bounded and
+            large batches stay in cache; see the README for measured figures).
 
     Returns:
         :class:`Result` with a leading ``[B]`` axis on every field.
     """
-    keys = _as_keys(keys, batched=True)
-    lower, upper, temps, budget, kw = _prepare(name, objective, lower, upper, data, config)
+    keys = as_keys(keys, batched=True)
+    lower, upper, nums, kw = _prepare(name, objective, lower, upper, data, options)
     if chunk_size is not None and int(chunk_size) < 1:
         raise ValueError(f"`chunk_size` (={chunk_size}) must be >= 1")
     chunk = None if chunk_size is None else int(chunk_size)
     if devices is None:
-        return _solve_many_jit(keys, lower, upper, data, temps, budget, chunk=chunk, **kw)
+        return _solve_many_jit(keys, lower, upper, data, nums, chunk=chunk, **kw)
     devs = _resolve_devices(devices)
     n = keys.shape[0]
     pad = (-n) % len(devs)
     if pad:
         keys = jnp.concatenate([keys, jnp.broadcast_to(keys[-1:], (pad,))])
     mesh = Mesh(np.asarray(devs), ("seeds",))
-    out = _solve_sharded_jit(keys, lower, upper, data, temps, budget, mesh=mesh,
-                             chunk=chunk, **kw)
+    out = _solve_sharded_jit(keys, lower, upper, data, nums, mesh=mesh, chunk=chunk, **kw)
     return jax.tree_util.tree_map(lambda a: a[:n], out)
 
 

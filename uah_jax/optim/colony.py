@@ -4,7 +4,8 @@ A colony of ``SN`` food sources lives in one :class:`ColonyState` of arrays. Eve
 here is a pure function of arrays, shared by :mod:`uah_jax.optim.abc` and
 :mod:`uah_jax.optim.cts_abc`: initialisation (eq. 38), fitness (eq. 39), greedy selection
 with trial counters, roulette (eq. 44), clipping to the box, best-so-far, evaluation
-counting with an optional evaluation budget, and the ``lax.scan`` driver.
+counting with an optional evaluation budget, the scan length a budget implies, and the
+``lax.scan`` driver (with an optional ``init`` hook for the initial colony).
 
 Conventions (documented in ``docs/model.md``):
 
@@ -100,7 +101,7 @@ def fitness(f: Array) -> Array:
 
 
 def clip(x: Array, lower: Array, upper: Array) -> Array:
-    """Clip positions ``[..., D]`` into the box ``[D]`` (SPEC §2: after every move)."""
+    """Clip positions ``[..., D]`` into the box ``[D]`` (after every move; eq. 20)."""
     lead = (1,) * (x.ndim - 1)
     return jnp.clip(x, lower.reshape(lead + lower.shape), upper.reshape(lead + upper.shape))
 
@@ -288,11 +289,43 @@ def update_best(state: ColonyState) -> ColonyState:
 # ------------------------------------------------------------------------------ driver
 
 
+def n_iter_for(colony_size: int, max_iter: int | None, max_evals: int | None) -> int:
+    """Scan length: ``max_iter``, else 200, else enough to spend ``max_evals``.
+
+    Every iteration of either algorithm costs at least ``2 SN`` evaluations (employed
+    and onlooker phases), so ``ceil((max_evals - SN) / (2 SN))`` iterations always
+    exhaust the budget.
+    """
+    if max_iter is not None:
+        return max_iter
+    if max_evals is None:
+        return 200
+    return max(1, -(-(max_evals - colony_size) // (2 * colony_size)))
+
+
+def uniform_init(key: Array, lower: Array, upper: Array, colony_size: int,
+                 data: Any = None) -> Array:
+    """Eq. 38: ``colony_size`` positions uniform in the box, ``[SN, D]`` (the default
+    ``init`` of :func:`run_colony`; ``data`` is unused)."""
+    del data
+    return uniform_in_box(key, (colony_size, lower.shape[0]), lower, upper)
+
+
 def init_state(
-    key: Array, objective: Callable, lower: Array, upper: Array, data: Any, colony_size: int
+    key: Array, objective: Callable, lower: Array, upper: Array, data: Any, colony_size: int,
+    init: Callable | None = None,
 ) -> ColonyState:
-    """Eq. 38 initial colony, evaluated (``colony_size`` evaluations)."""
-    x = uniform_in_box(key, (colony_size, lower.shape[0]), lower, upper)
+    """The initial colony, evaluated (``colony_size`` evaluations).
+
+    Args:
+        init: ``init(key, lower, upper, colony_size, data) -> [SN, D]``; ``None`` is
+            eq. 38 (:func:`uniform_init`). Its positions are clipped into the box.
+    """
+    if init is None:
+        x = uniform_init(key, lower, upper, colony_size)
+    else:
+        x = clip(jnp.asarray(init(key, lower, upper, colony_size, data), lower.dtype),
+                 lower, upper)
     f = evaluate(objective, x, data)
     i = jnp.argmin(f)
     return ColonyState(
@@ -314,6 +347,7 @@ def run_colony(
     data: Any,
     colony_size: int,
     n_iter: int,
+    init: Callable | None = None,
 ) -> tuple[ColonyState, Info]:
     """Initialise a colony and run ``step`` ``n_iter`` times in one ``lax.scan``.
 
@@ -324,12 +358,13 @@ def run_colony(
         objective, lower, upper, data: the problem (see :func:`evaluate`).
         colony_size: SN.
         n_iter: scan length (static).
+        init: initial-colony hook (see :func:`init_state`); ``None`` is eq. 38.
 
     Returns:
         Final state and the stacked :class:`Info` ``[n_iter]``.
     """
     k_init, k_loop = jax.random.split(key)
-    state = init_state(k_init, objective, lower, upper, data, colony_size)
+    state = init_state(k_init, objective, lower, upper, data, colony_size, init)
 
     def body(state, xs):
         t, k = xs

@@ -10,7 +10,7 @@ forms the transition individual ``x_vir = sum_k zeta_k x_k`` (eq. 48) and restar
 ``x_vir + phi (x_best' - x_vir)`` (eq. 49), ``x_best'`` being the best source other
 than itself. New sources are clipped to the box.
 
-Two readings (SPEC §6), switch ``variant``:
+Two readings (docs/model.md, optimisers), switch ``variant``:
 
 * ``"paper"`` — eqs. 41, 43, 47, 48 exactly as printed::
 
@@ -42,13 +42,13 @@ from __future__ import annotations
 
 import dataclasses
 from collections.abc import Callable
-from typing import Any
+from typing import Any, NamedTuple
 
 import jax
 import jax.numpy as jnp
 
 from uah_jax.optim import colony
-from uah_jax.optim.abc import n_iter_for
+from uah_jax.optim._checks import check_choice, check_int, check_number
 from uah_jax.optim.colony import ColonyState, Info
 
 Array = jax.Array
@@ -58,31 +58,55 @@ VARIANTS = ("paper", "anchored")
 
 @dataclasses.dataclass(frozen=True)
 class CTSConfig:
-    """Static configuration of CTS-ABC.
+    """Static (shape-setting) configuration of CTS-ABC; validated on creation.
 
     Attributes:
         colony_size: SN (Table 4: 50). >= 3.
-        max_iter: iterations T (Table 4: 40/200); ``None`` as in
-            :class:`uah_jax.optim.abc.ABCConfig`.
-        limit: abandonment threshold (Table 4: 5).
-        max_evals: optional evaluation budget.
-        tau1, tau2: learning factors of eq. 43 (Table 4: 0.7 / 0.4).
-        m: learning cases per scout (eq. 46; the paper gives no value; default 5).
-        variant: ``"paper"`` (as printed) or ``"anchored"`` (SPEC §6).
+        max_iter: iterations T (Table 4: 40/200), the scan length; also omega's
+            denominator (eq. 42).
+        m: learning cases per scout (eq. 46; the paper gives no value; default 5), in
+            ``[1, SN - 1]``.
+        variant: ``"paper"`` (eqs. 41, 43, 47-48 as printed) or ``"anchored"`` (every
+            move anchored at a position; docs/model.md, optimisers).
     """
 
     colony_size: int = 50
-    max_iter: int | None = None
-    limit: int = 5
-    max_evals: int | None = None
-    tau1: float = 0.7
-    tau2: float = 0.4
+    max_iter: int = 200
     m: int = 5
     variant: str = "paper"
 
+    def __post_init__(self):
+        check_int("colony_size", self.colony_size, 3)
+        check_int("max_iter", self.max_iter, 1)
+        check_int("m", self.m, 1, self.colony_size - 1)
+        check_choice("variant", self.variant, VARIANTS)
+
     @property
     def n_iter(self) -> int:
-        return n_iter_for(self.colony_size, self.max_iter, self.max_evals)
+        return self.max_iter
+
+
+class CTSParams(NamedTuple):
+    """Numeric parameters of CTS-ABC: traced, so sweeps ``vmap`` over them and a new value
+    reuses the compiled program (evosax's ``Params`` idea).
+
+    Attributes:
+        limit: abandonment threshold (eq. 45; Table 4: 5), an integer >= 0.
+        tau1, tau2: learning factors of eq. 43 (Table 4: 0.7 / 0.4).
+    """
+
+    limit: Any = 5
+    tau1: Any = 0.7
+    tau2: Any = 0.4
+
+    def checked(self, dtype: Any = jnp.float32) -> CTSParams:
+        """Validated (concrete values only) and cast to arrays (``tau`` in ``dtype``)."""
+        check_number("limit", self.limit, 0, integer=True)
+        check_number("tau1", self.tau1)
+        check_number("tau2", self.tau2)
+        return CTSParams(jnp.asarray(self.limit).astype(jnp.int32),
+                         jnp.asarray(self.tau1).astype(dtype),
+                         jnp.asarray(self.tau2).astype(dtype))
 
 
 # ------------------------------------------------------------------- the moves (pure)
@@ -104,8 +128,8 @@ def member_move(
     phi1: Array,
     phi2: Array,
     omega: Array,
-    tau1: float,
-    tau2: float,
+    tau1: Array | float,
+    tau2: Array | float,
     variant: str,
 ) -> Array:
     """Eq. 43 (``"paper"``) or its anchored reading; ``phi1``/``phi2`` per dimension."""
@@ -176,7 +200,7 @@ def learning_cases(bits: colony.Bits, sn: int, m: int) -> Array:
 
 
 def _propose(bits: colony.Bits, x: Array, src: Array, leader: Array, omega: Array,
-             config: CTSConfig) -> Array:
+             config: CTSConfig, params: CTSParams) -> Array:
     """Leader/member candidates for the bees working sources ``src`` ``[N]``."""
     sn, d = x.shape
     n = src.shape[0]
@@ -188,7 +212,7 @@ def _propose(bits: colony.Bits, x: Array, src: Array, leader: Array, omega: Arra
     x_best = x[leader]
     lead = leader_move(x_best[None, :], x[k], phi1, omega, config.variant)
     memb = member_move(x[src], x_best[None, :], x[r1], x[r2], phi1, phi2, omega,
-                       config.tau1, config.tau2, config.variant)
+                       params.tau1, params.tau2, config.variant)
     return jnp.where((src == leader)[:, None], lead, memb)
 
 
@@ -208,6 +232,7 @@ def step(
     upper: Array,
     data: Any,
     config: CTSConfig,
+    params: CTSParams,
     budget: Any = None,
 ) -> tuple[ColonyState, Array]:
     """One CTS-ABC iteration (Algorithm 2, lines 5-45); returns (state, n_scouts)."""
@@ -219,14 +244,14 @@ def step(
 
     # Employed phase (Algorithm 1).
     leader = jnp.argmin(state.f)
-    v = colony.clip(_propose(bits, state.x, order, leader, omega, config), lower, upper)
+    v = colony.clip(_propose(bits, state.x, order, leader, omega, config, params), lower, upper)
     fv = colony.evaluate(objective, v, data)
     state = colony.greedy(state, v, fv, colony.budget_mask(state.n_evals, order, budget))
 
     # Onlooker phase: roulette (eq. 44), then the chosen source's leader/member move.
     leader = jnp.argmin(state.f)
     src = colony.roulette(bits.uniform((sn,), dtype), colony.fitness(state.f))
-    v = colony.clip(_propose(bits, state.x, src, leader, omega, config), lower, upper)
+    v = colony.clip(_propose(bits, state.x, src, leader, omega, config, params), lower, upper)
     fv = colony.evaluate(objective, v, data)
     allowed = colony.budget_mask(state.n_evals, order, budget)
     state = colony.greedy_many(state, src, v, fv, allowed)
@@ -241,7 +266,7 @@ def step(
     bits.done()
     new = colony.clip(scout_move(x_vir, state.x[other], phi), lower, upper)
     f_new = colony.evaluate(objective, new, data)
-    fired = state.trials >= config.limit
+    fired = state.trials >= params.limit
     rank = jnp.cumsum(fired, dtype=jnp.int32) - 1
     fire = fired & colony.budget_mask(state.n_evals, rank, budget)
     state = colony.replace(state, new, f_new, fire)
@@ -256,7 +281,9 @@ def run(
     upper: Array,
     data: Any = None,
     config: CTSConfig = CTSConfig(),
+    params: CTSParams | None = None,
     budget: Any = None,
+    init: Callable | None = None,
 ) -> tuple[ColonyState, Info]:
     """Run CTS-ABC: one ``lax.scan`` over ``config.n_iter`` iterations.
 
@@ -265,18 +292,20 @@ def run(
         objective: ``[D] -> []`` (or ``([D], data) -> []``).
         lower, upper: ``[D]`` box.
         data: optional pytree passed to the objective.
-        config: :class:`CTSConfig`.
-        budget: evaluation budget, overriding ``config.max_evals`` (may be traced).
+        config: static :class:`CTSConfig`.
+        params: numeric :class:`CTSParams` (may be traced); ``None``: the defaults.
+        budget: optional evaluation budget (init included; may be traced).
+        init: initial-colony hook ``init(key, lower, upper, SN, data) -> [SN, D]``;
+            ``None`` is eq. 38.
 
     Returns:
         Final :class:`ColonyState` and stacked :class:`Info` (``[n_iter]``).
     """
-
-    budget = config.max_evals if budget is None else budget
+    params = (CTSParams() if params is None else params).checked(lower.dtype)
 
     def _step(state, k, t):
         return step(state, k, t, objective=objective, lower=lower, upper=upper, data=data,
-                    config=config, budget=budget)
+                    config=config, params=params, budget=budget)
 
     return colony.run_colony(_step, key, objective, lower, upper, data, config.colony_size,
-                             config.n_iter)
+                             config.n_iter, init)

@@ -1,4 +1,4 @@
-"""Gradient refinement of a solution with optax, projected onto the box (SPEC §6).
+"""Gradient refinement of a solution with optax, projected onto the box.
 
 From a start ``x0``, ``steps`` steps of an optax optimiser on a differentiable surrogate
 ``smooth`` (default: the objective itself), each followed by projection (clipping) onto
@@ -18,8 +18,12 @@ Temperature: with ``temperature=None`` the surrogate is called like the objectiv
 ``(T_start, T_end)`` (annealed geometrically over the steps), it is called as
 ``smooth(x, data, T_t)`` (``data`` may be None).
 
+The learning rate ``lr`` and the temperatures are traced (a new value reuses the
+compiled program); ``steps`` and the optimiser object are static.
+
 References:
-    SPEC §6 "Gradient refinement"; paper sec. 5 reports exact costs only.
+    docs/model.md (optimisers: gradient refinement). The paper reports exact costs
+    only (sec. 5); the refinement is this library's extension.
 """
 
 from __future__ import annotations
@@ -34,6 +38,7 @@ import optax
 from jax import lax
 
 from uah_jax.optim import colony
+from uah_jax.optim._checks import check_box, check_int, check_number
 
 Array = jax.Array
 
@@ -60,8 +65,9 @@ class RefineResult(NamedTuple):
     n_grads: Array
 
 
-def default_optimizer(steps: int, lr: float = 1e-2) -> optax.GradientTransformation:
-    """Adam with a cosine decay from ``lr`` to 0 over ``steps`` (normalised coordinates)."""
+def default_optimizer(steps: int, lr: Any = 1e-2) -> optax.GradientTransformation:
+    """Adam with a cosine decay from ``lr`` to 0 over ``steps`` (normalised coordinates);
+    ``lr`` may be traced."""
     return optax.adam(optax.cosine_decay_schedule(lr, max(int(steps), 1)))
 
 
@@ -132,8 +138,8 @@ def refine_core(
     )
 
 
-@functools.partial(jax.jit, static_argnames=("objective", "smooth", "optimizer", "steps", "lr"))
-def _refine_jit(x0, lower, upper, data, temps, *, objective, smooth, optimizer, steps, lr):
+@functools.partial(jax.jit, static_argnames=("objective", "smooth", "optimizer", "steps"))
+def _refine_jit(x0, lower, upper, data, temps, lr, *, objective, smooth, optimizer, steps):
     opt = default_optimizer(steps, lr) if optimizer is None else optimizer
     return refine_core(objective, smooth, opt, steps, x0, None, lower, upper, data, temps)
 
@@ -149,7 +155,7 @@ def refine(
     *,
     data: Any = None,
     temperature: Any = None,
-    lr: float = 1e-2,
+    lr: Any = 1e-2,
 ) -> RefineResult:
     """Refine ``x0`` by projected gradient steps on ``smooth``; keep the exact best.
 
@@ -164,7 +170,8 @@ def refine(
             by identity: build it once and reuse it.
         data: optional pytree passed to objective and surrogate.
         temperature: ``None``, a scalar, or ``(start, end)``; see the module docstring.
-        lr: learning rate of the default optimiser (fraction of the box width).
+        lr: learning rate of the default optimiser (fraction of the box width; may be
+            traced).
 
     Returns:
         :class:`RefineResult`.
@@ -173,29 +180,14 @@ def refine(
         ValueError: on bad shapes or ``steps < 1``.
 
     Examples:
-        >>> r = refine(uah_jax.optim.testfns.sphere, x0, lower, upper, steps=50)
+        >>> r = refine(uah_jax.testfns.sphere, x0, lower, upper, steps=50)
     """
-    x0 = jnp.asarray(x0)
-    lower, upper = _check_box(lower, upper)
+    lower, upper = check_box(lower, upper)
     x0 = jnp.asarray(x0, lower.dtype)
     if x0.shape != lower.shape:
         raise ValueError(f"`x0` must have the box's shape {lower.shape}, got {x0.shape}")
-    if int(steps) < 1:
-        raise ValueError(f"`steps` (={steps}) must be >= 1")
-    temps = temperatures(temperature, int(steps), lower.dtype)
-    return _refine_jit(x0, lower, upper, data, temps, objective=objective, smooth=smooth,
-                       optimizer=optimizer, steps=int(steps), lr=float(lr))
-
-
-def _check_box(lower: Any, upper: Any) -> tuple[Array, Array]:
-    lower = jnp.asarray(lower)
-    upper = jnp.asarray(upper)
-    if not jnp.issubdtype(lower.dtype, jnp.floating):
-        lower = lower.astype(jnp.result_type(float))
-    upper = upper.astype(lower.dtype)
-    if lower.ndim != 1 or lower.shape != upper.shape or lower.shape[0] < 1:
-        raise ValueError(
-            f"`lower` and `upper` must be 1-D of the same length >= 1, got shapes "
-            f"{lower.shape} and {upper.shape}"
-        )
-    return lower, upper
+    steps = check_int("steps", steps, 1)
+    check_number("lr", lr, 0.0, lo_open=True)
+    temps = temperatures(temperature, steps, lower.dtype)
+    return _refine_jit(x0, lower, upper, data, temps, jnp.asarray(lr, lower.dtype),
+                       objective=objective, smooth=smooth, optimizer=optimizer, steps=steps)

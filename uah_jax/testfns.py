@@ -1,4 +1,4 @@
-"""Classic test functions ``[D] -> []``, optionally shifted, shared by tests and benchmarks.
+"""Classic optimisation test functions ``[D] -> []``, optionally shifted (tests, benchmarks).
 
 Each takes ``(x, shift=None)``: the shift is passed as the optimisers' ``data`` argument,
 so a new shift reuses the compiled program. With a shift the optimum sits at ``x =
