@@ -151,10 +151,10 @@ class Bits:
 
     The key yields two threefry words (one ``jax.random.bits`` call); a counter-based
     hash expands them into ``n`` words: ``fmix32(fmix32(i * 0x9E3779B9 + s0) ^ s1)``.
-    On CPU every ``jax.random`` call lowers to a rolled threefry loop at ~8-10 ns per
-    word, so CTS-ABC's ~10k draws per iteration (SN = 50, D = 40) cost ~110 us with
-    threefry and ~8 us with the hash (measured on the 2-core CI CPU); the draws stay a
-    deterministic function of the explicit key. Uniforms take the top 24 bits (float32)
+    On CPU every ``jax.random`` call lowers to a rolled threefry loop, which made
+    CTS-ABC's ~10k draws per iteration (SN = 50, D = 40) its bottleneck; the hash is an
+    order of magnitude cheaper per word, and the draws stay a deterministic function of
+    the explicit key. Uniforms take the top 24 bits (float32)
     or all 32 (float64); integers in ``[0, n)`` use ``bits % n`` (bias < ``n / 2**32``).
 
     Args:
@@ -248,7 +248,7 @@ def greedy_many(
 
     For each source, its best candidate (the first on ties) replaces it if strictly
     better (trials → 0); otherwise the trials grow by the number of candidates that
-    tried it. Segment reductions, not an ``[N, SN]`` one-hot (~1.5x faster batched).
+    tried it. Segment reductions, not an ``[N, SN]`` one-hot (cheaper batched).
     """
     sn = state.f.shape[0]
     n = src.shape[0]
