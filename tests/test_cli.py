@@ -1,34 +1,170 @@
-"""The command line: `uah-jax show` prints the straight line's cost and writes a PNG."""
+"""The command line: `uah-jax show` and `uah-jax forecast`, their output and user errors.
 
+User errors run through a real process (``python -m uah_jax.cli``): exit status 2, one
+line ``uah-jax: error: ...`` on stderr naming the problem, no traceback, no picture left.
+"""
+
+import json
 import os
+import re
+import subprocess
+import sys
+from concurrent.futures import ThreadPoolExecutor
 
 import pytest
 
+import uah_jax
 from uah_jax import cli
 
 
-def test_show_map1_prints_breakdown_and_writes_png(tmp_path, capsys):
-    assert cli.main(["show", "map1", "--out", str(tmp_path), "--n", "8"]) == 0
+def _bad_field_json(tmp):
+    d = uah_jax.scenarios.map2().to_dict()
+    d["threats"][0]["kind"] = "tank"
+    path = tmp / "bad_field.json"
+    path.write_text(json.dumps(d))
+    return str(path)
+
+
+def _no_threats_json(tmp):
+    path = tmp / "empty.json"
+    uah_jax.scenarios.map1().replace(threats=()).to_json(path)
+    return str(path)
+
+
+# name -> (argv builder, substrings the error line must contain)
+_ERRORS = {
+    "missing file": (lambda t: ["show", str(t / "nope.json")], ["nope.json", "No such file"]),
+    "unreadable file": (lambda t: ["show", str(_mkdir(t / "folder.json"))],
+                        ["folder.json", "cannot read"]),
+    "invalid json": (lambda t: ["show", _write(t / "bad.json", "{not json")],
+                     ["bad.json", "not valid JSON"]),
+    "invalid field": (lambda t: ["show", _bad_field_json(t)], ["bad_field.json", "kind", "tank"]),
+    "unknown name": (lambda t: ["show", "map9"], ["unknown scenario 'map9'", "map1"]),
+    "n zero": (lambda t: ["show", "map1", "--n", "0"], ["--n", "0"]),
+    "particles zero": (lambda t: ["forecast", "map1", "--particles", "0"], ["--particles"]),
+    "negative horizon": (lambda t: ["forecast", "map1", "--horizon", "-1"], ["--horizon", "-1"]),
+    "no threats": (lambda t: ["forecast", _no_threats_json(t)], ["no threats"]),
+    "out is a file": (lambda t: ["show", "map1", "--n", "5", "--out",
+                                 _write(t / "afile", "x")], ["afile", "not a folder"]),
+    "out not writable": (lambda t: ["show", "map1", "--n", "5", "--out",
+                                    os.path.join(_write(t / "blocker", "x"), "sub")],
+                         ["blocker", "output folder"]),
+    "forecast out not writable": (lambda t: ["forecast", "map1", "--particles", "32",
+                                             "--horizon", "0.2", "--out",
+                                             os.path.join(_write(t / "blocker", "x"), "sub")],
+                                  ["blocker", "output folder"]),
+}
+
+
+def _mkdir(path):
+    path.mkdir()
+    return path
+
+
+def _write(path, text):
+    path.write_text(text)
+    return str(path)
+
+
+def _run(argv, cwd):
+    return subprocess.run([sys.executable, "-m", "uah_jax.cli", *argv], cwd=cwd,
+                          capture_output=True, text=True, timeout=300)
+
+
+@pytest.fixture(scope="module")
+def error_runs(tmp_path_factory):
+    """Runs every error case once, a few processes at a time (each imports JAX)."""
+    jobs = {}
+    for name, (argv_of, _) in _ERRORS.items():
+        case = tmp_path_factory.mktemp(name.replace(" ", "_"))
+        argv = argv_of(case)
+        if "--out" not in argv:
+            argv += ["--out", str(case / "out")]
+        jobs[name] = (case, argv)
+    with ThreadPoolExecutor(max_workers=3) as pool:
+        futures = {name: pool.submit(_run, argv, case) for name, (case, argv) in jobs.items()}
+        return {name: (jobs[name][0], f.result()) for name, f in futures.items()}
+
+
+@pytest.mark.parametrize("name", list(_ERRORS))
+def test_user_error_is_one_line_exit_2(error_runs, name):
+    case, r = error_runs[name]
+    assert r.returncode == 2, (r.stdout, r.stderr)
+    assert "Traceback" not in r.stderr
+    lines = r.stderr.splitlines()
+    assert len(lines) == 1, r.stderr
+    assert lines[0].startswith("uah-jax: error: ")
+    for needle in _ERRORS[name][1]:
+        assert needle in lines[0]
+    assert not list(case.rglob("*.png"))
+    assert not [p for p in case.rglob("*") if p.name.startswith(".") and p.is_file()]
+
+
+def test_argparse_usage_errors_still_exit_2(capsys):
+    with pytest.raises(SystemExit) as e:
+        cli.main(["show", "map1", "--n", "abc"])
+    assert e.value.code == 2
+    assert "invalid int value" in capsys.readouterr().err
+    with pytest.raises(SystemExit) as e:
+        cli.main([])
+    assert e.value.code == 2
+
+
+def test_console_script_entry_point():
+    from importlib.metadata import entry_points
+
+    (ep,) = [e for e in entry_points(group="console_scripts") if e.name == "uah-jax"]
+    assert ep.value == "uah_jax.cli:main" and ep.load() is cli.main
+    assert [c.__name__ for c in cli.COMMANDS] == ["uah_jax.cli.show", "uah_jax.cli.forecast"]
+
+
+def test_show_map1_prints_the_library_cost_and_writes_png(tmp_path, capsys):
+    out_dir = tmp_path / "out"  # created by the command
+    assert cli.main(["show", "map1", "--out", str(out_dir), "--n", "5"]) == 0
     out = capsys.readouterr().out
-    for name in ("f1 length", "f2 threat", "f3 altitude", "g1 yaw", "g2 pitch", "g3 collision",
-                 "total J"):
-        assert name in out
-    png = tmp_path / "map1_show.png"
-    assert png.exists() and png.stat().st_size > 20_000
+    problem = uah_jax.make_problem(uah_jax.scenarios.map1(), n_waypoints=5)
+    E = uah_jax.straight_line(problem)
+    terms = uah_jax.cost_terms(problem, E)
+    printed = {m.group(1).strip(): [float(v) for v in m.group(2).split()]
+               for m in re.finditer(r"^([a-z][a-z0-9 ()]+?)\s{2,}([-\d. ]+)$", out, re.M)}
+    w = [float(v) for v in problem.weights]
+    for row, value, weight in [("f1 length (km)", terms.f1, w[0]), ("f2 threat", terms.f2, w[1]),
+                               ("f3 altitude (m)", terms.f3, w[2]),
+                               ("g1 yaw penalty", terms.g1, 1.0),
+                               ("g2 pitch penalty", terms.g2, 1.0),
+                               ("g3 collision penalty", terms.g3, 1.0)]:
+        assert printed[row] == pytest.approx([float(value), weight, weight * float(value)],
+                                             abs=0.006), row
+    total = float(re.search(r"^total J \(eq\. 19\)\s+([-\d.]+)$", out, re.M).group(1))
+    assert total == round(float(uah_jax.path_cost(problem, E)), 2)
+    assert "n = 5 waypoints" in out
+    png = out_dir / "map1_show.png"
+    assert f"wrote {png}" in out
     with open(png, "rb") as fh:
         assert fh.read(8) == b"\x89PNG\r\n\x1a\n"
+    assert sorted(p.name for p in out_dir.iterdir()) == ["map1_show.png"]  # no temp files
 
 
-def test_show_from_json_and_bad_names(tmp_path):
-    import uah_jax
-
+def test_show_from_json(tmp_path, capsys):
     path = tmp_path / "m2.json"
     uah_jax.scenarios.map2().to_json(path)
     assert cli.main(["show", str(path), "--out", str(tmp_path), "--n", "4"]) == 0
+    assert "scenario map2: 6 threats" in capsys.readouterr().out
     assert os.path.exists(tmp_path / "map2_show.png")
-    with pytest.raises(SystemExit, match="unknown scenario 'map9'"):
-        cli.main(["show", "map9"])
-    with pytest.raises(SystemExit, match="scenario file not found"):
-        cli.main(["show", str(tmp_path / "nope.json")])
-    with pytest.raises(SystemExit, match=r"--n \(=0\) must be >= 1"):
-        cli.main(["show", "map1", "--n", "0"])
+
+
+def test_forecast_runs_once_and_writes_three_pngs(tmp_path, capsys, monkeypatch):
+    calls = []
+    real = uah_jax.threats.forecast
+    monkeypatch.setattr(uah_jax.threats, "forecast",
+                        lambda *a, **k: calls.append(k) or real(*a, **k))
+    assert cli.main(["forecast", "map1", "--out", str(tmp_path), "--particles", "32",
+                     "--horizon", "0.2"]) == 0
+    assert len(calls) == 1 and calls[0]["particles"] == 32 and calls[0]["horizon_h"] == 0.2
+    out = capsys.readouterr().out
+    assert len(re.findall(r"^forecast: [\d.]+ s \(compilation included\)$", out, re.M)) == 1
+    assert "scenario map1: 4 threats" in out
+    for k, kind in enumerate(("radar", "missile", "gun", "missile")):
+        assert re.search(rf"^{k + 1}: {kind}\s+\d+\s+\d+\s+[\d.]+$", out, re.M)
+    names = sorted(p.name for p in tmp_path.iterdir())
+    assert names == ["map1_diffusion.png", "map1_tracks.png", "map1_zones.png"]

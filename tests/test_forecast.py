@@ -348,20 +348,20 @@ def test_forecast_defaults_map2():
 
 
 def test_forecast_pictures_and_cli(tmp_path, fc1, map1, capsys):
+    from uah_jax.cli import main
     from uah_jax.plot import forecast_figures
-    from uah_jax.threats.cli_forecast import main_forecast
 
     paths = forecast_figures(map1, fc1, str(tmp_path / "a"), n_times=3, n_tracks=5)
     assert [p.rsplit("_", 1)[1] for p in paths] == ["diffusion.png", "zones.png", "tracks.png"]
     for p in paths:
         with open(p, "rb") as fh:
             assert fh.read(8) == b"\x89PNG\r\n\x1a\n"
-    assert main_forecast(["map1", "--out", str(tmp_path / "b"), "--particles", "64",
-                          "--horizon", "0.5"]) == 0
+    assert main(["forecast", "map1", "--out", str(tmp_path / "b"), "--particles", "64",
+                 "--horizon", "0.5"]) == 0
     out = capsys.readouterr().out
     assert "wrote" in out and "map1_zones.png" in out
-    with pytest.raises(SystemExit, match="particles"):
-        main_forecast(["map1", "--particles", "0"])
+    assert main(["forecast", "map1", "--particles", "0"]) == 2
+    assert "particles" in capsys.readouterr().err
 
 
 def test_disc_field_approximates_grid_field(fc1, map1, key):

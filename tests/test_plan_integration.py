@@ -4,7 +4,7 @@ import jax
 import numpy as np
 
 import uah_jax
-from uah_jax.cli import straight_line
+from uah_jax import straight_line
 
 
 def test_path_objective_adapters_match_the_cost():

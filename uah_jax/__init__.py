@@ -12,6 +12,7 @@ from uah_jax.cost import (
     smooth_cost_terms,
     smooth_path_cost,
     smooth_path_objective,
+    straight_line,
 )
 from uah_jax.plan import Assessment, assess
 from uah_jax.scenario import (
@@ -42,5 +43,6 @@ __all__ = [
     "forecast", "Forecast", "GridField", "DiscField",
     "Problem", "make_problem", "decode", "CostTerms", "cost_terms", "path_cost",
     "smooth_cost_terms", "smooth_path_cost", "path_objective", "smooth_path_objective",
+    "straight_line",
     "Assessment", "assess",
 ]

@@ -19,7 +19,7 @@ from uah_jax.scenario import CostParams, Scenario, UAHParams
 from uah_jax.terrain import Terrain
 from uah_jax.threats.field import static_field
 
-__all__ = ["Problem", "make_problem", "decode", "G_ACCEL"]
+__all__ = ["Problem", "make_problem", "decode", "straight_line", "G_ACCEL"]
 
 #: Gravitational acceleration, m/s² (eq. 32).
 G_ACCEL = 9.81
@@ -183,3 +183,22 @@ def decode(problem: Problem, E) -> jnp.ndarray:
         raise ValueError(f"`E` must have shape ({2 * n},) for n_waypoints={n}, got {E.shape}")
     mid = jnp.stack([problem.xs, E[:n], E[n:]], axis=-1)
     return jnp.concatenate([problem.start[None], mid, problem.target[None]], axis=0)
+
+
+def straight_line(problem: Problem) -> jnp.ndarray:
+    """E of the straight S→T line: y and z linear in x between S and T (eq. 1).
+
+    Waypoint ``p_i`` sits on the plane ``P_i`` at the fraction ``i / (n + 1)`` of the way
+    from S to T, so the decoded path is the straight segment S→T whatever the terrain and
+    threats (a baseline; it may cross the terrain or threat zones).
+
+    Args:
+        problem: a :class:`Problem` (its ``start``, ``target`` and ``n_waypoints``).
+
+    Returns:
+        ``E = [y_1..y_n, z_1..z_n]``, shape ``[2n]`` float32 (km, m).
+    """
+    n = problem.n_waypoints
+    fr = jnp.arange(1, n + 1, dtype=jnp.float32) / (n + 1)
+    s, t = problem.start, problem.target
+    return jnp.concatenate([s[1] + fr * (t[1] - s[1]), s[2] + fr * (t[2] - s[2])])

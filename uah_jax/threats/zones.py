@@ -84,9 +84,24 @@ def no_fly_zones(prob, coverage, *, batch_size: int = 8):
 
 
 def zone_boundary(zones):
-    """Zone cells with a 4-neighbour outside the zone (map edge counts as outside)."""
-    z = jnp.asarray(zones, bool)
-    pad = jnp.pad(z, [(0, 0)] * (z.ndim - 2) + [(1, 1), (1, 1)], constant_values=False)
+    """Zone cells with a 4-neighbour outside the zone (map edge counts as outside).
+
+    Only slicing and boolean operations, so it runs on either array library: a NumPy
+    array in gives a NumPy array out (plots call it this way, without JAX); anything
+    else goes through ``jax.numpy`` (traceable under ``jit``/``vmap``).
+
+    Args:
+        zones: ``[..., H, W]`` bool zones (e.g. :attr:`Forecast.zones`).
+
+    Returns:
+        ``[..., H, W]`` bool boundary cells, a ``numpy.ndarray`` for a NumPy input, a JAX
+        array otherwise.
+    """
+    import numpy as np
+
+    xp = np if isinstance(zones, np.ndarray) else jnp
+    z = xp.asarray(zones, dtype=bool)
+    pad = xp.pad(z, [(0, 0)] * (z.ndim - 2) + [(1, 1), (1, 1)], constant_values=False)
     inner = pad[..., :-2, 1:-1] & pad[..., 2:, 1:-1] & pad[..., 1:-1, :-2] & pad[..., 1:-1, 2:]
     return z & ~inner
 

@@ -1,34 +1,31 @@
-"""Pictures of a scenario and of paths over it (matplotlib only; takes NumPy).
+"""The picture of a scenario and of paths over it: the map from above, altitude below.
 
-``plot_scenario`` draws the map from above (terrain shading and contours, each threat's
-R_max circle coloured by type, S and T) with any number of paths, and beneath it the
-altitude profile of each path over the terrain it crosses, with the H_safe floor.
+:func:`plot_scenario` draws the map from above (terrain shading and contours, each
+threat's R_max circle coloured by type with its heading, S and T) with any number of
+paths, e.g. decoded waypoints (eq. 1), and beneath it the altitude profile of each path
+over the terrain it crosses, with the terrain + H_safe floor below which the collision
+penalty g3 counts (eq. 37; ``docs/model.md`` §5.8). It only draws: the ground under a path
+is sampled from the scenario's height grid with NumPy.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["plot_scenario", "finish_map_axes", "THREAT_COLOURS"]
+from uah_jax.plot._style import (
+    PATH_COLOURS,
+    THREAT_COLOURS,
+    draw_terrain,
+    finish_map_axes,
+    ground_height,
+    map_extent,
+    pyplot,
+)
 
-THREAT_COLOURS = {"radar": "tab:blue", "missile": "tab:red", "gun": "tab:orange"}
-PATH_COLOURS = ("magenta", "black", "cyan", "tab:purple", "tab:brown", "tab:gray")
+__all__ = ["plot_scenario"]
 
-
-def finish_map_axes(ax, extent):
-    """Map-view axes in km: limits to ``extent = (x0, x1, y0, y1)``, equal aspect, labels,
-    legend in the upper left."""
-    ax.set_xlim(extent[0], extent[1])
-    ax.set_ylim(extent[2], extent[3])
-    ax.set_aspect("equal")
-    ax.set_xlabel("x (km)")
-    ax.set_ylabel("y (km)")
-    ax.legend(loc="upper left", fontsize=8, framealpha=0.85)
-
-
-def _terrain_extent(scenario):
-    x0, x1, y0, y1, _, _ = scenario.bounds
-    return (x0, x1, y0, y1)
+#: Points per path segment in the altitude profile (the segment's start included).
+_PROFILE_SAMPLES = 11
 
 
 def plot_scenario(scenario, paths=None, labels=None, title=None, fig=None):
@@ -36,34 +33,38 @@ def plot_scenario(scenario, paths=None, labels=None, title=None, fig=None):
 
     Args:
         scenario: a :class:`~uah_jax.Scenario`.
-        paths: a list of waypoint arrays ``[m, 3]`` (x km, y km, z m), e.g. from
-            :func:`~uah_jax.decode`.
-        labels: one legend label per path.
+        paths: a list of waypoint arrays ``[m, 3]`` (x km, y km, z m), e.g.
+            ``numpy.asarray(uah_jax.decode(problem, E))``.
+        labels: one legend label per path (default ``path 1``, ``path 2``, ...).
         title: figure title (default: the scenario's name).
         fig: a matplotlib figure to draw into (default: a new 9 × 11 in figure).
 
     Returns:
-        The matplotlib ``Figure``.
+        The matplotlib ``Figure``: the map axes first, the profile axes second. Path ``i``
+        is the map line labelled ``labels[i]`` whose vertices are its waypoints.
+
+    Raises:
+        ValueError: if a path is not ``[m, 3]`` with ``m >= 2``, or the number of labels
+            differs from the number of paths.
     """
-    import matplotlib
-
-    if fig is None:
-        matplotlib.use("Agg", force=False)
-    import matplotlib.pyplot as plt
-
+    plt = pyplot()
     paths = [] if paths is None else [np.asarray(p, np.float64) for p in paths]
-    labels = labels or [f"path {i + 1}" for i in range(len(paths))]
+    for i, p in enumerate(paths):
+        if p.ndim != 2 or p.shape[1] != 3 or p.shape[0] < 2:
+            raise ValueError(f"`paths[{i}]` must be [m, 3] waypoints with m >= 2, "
+                             f"got shape {p.shape}")
+    labels = list(labels) if labels is not None else [f"path {i + 1}" for i in range(len(paths))]
+    if len(labels) != len(paths):
+        raise ValueError(f"`labels` has {len(labels)} entries for {len(paths)} paths")
     if fig is None:
         fig = plt.figure(figsize=(9, 11), constrained_layout=True)
     gs = fig.add_gridspec(2, 1, height_ratios=[3, 1.1])
     ax = fig.add_subplot(gs[0])
     prof = fig.add_subplot(gs[1])
 
-    h = np.asarray(scenario.heights())
-    ext = _terrain_extent(scenario)
-    im = ax.imshow(h, origin="lower", extent=ext, cmap="terrain", vmin=min(0.0, h.min()),
-                   vmax=max(h.max() * 1.15, 1.0), interpolation="bilinear")
-    ax.contour(h, levels=8, origin="lower", extent=ext, colors="k", linewidths=0.3, alpha=0.5)
+    h = np.asarray(scenario.heights(), np.float64)
+    ext = map_extent(scenario)
+    im = draw_terrain(ax, h, ext)
     fig.colorbar(im, ax=ax, shrink=0.8, label="terrain height (m)")
     seen = set()
     for t in scenario.threats:
@@ -82,16 +83,16 @@ def plot_scenario(scenario, paths=None, labels=None, title=None, fig=None):
             ls="none")
     ax.plot(*scenario.target[:2], marker="*", color="gold", ms=15, mec="k", label="target T",
             ls="none")
-    terrain = scenario.terrain_model()
+    seg = np.linspace(0.0, 1.0, _PROFILE_SAMPLES + 1)[:-1]
     for i, (p, lab) in enumerate(zip(paths, labels)):
         colour = PATH_COLOURS[i % len(PATH_COLOURS)]
         ax.plot(p[:, 0], p[:, 1], "-o", ms=3, lw=2, color=colour, label=lab)
         # Profile: densify each segment to show the terrain under the path.
-        seg = np.linspace(0, 1, 12)[:-1]
-        dense = np.concatenate([p[k] + seg[:, None] * (p[k + 1] - p[k])
-                                for k in range(len(p) - 1)] + [p[-1:]])
+        dense = (p[:-1, None] + seg[:, None] * (p[1:, None] - p[:-1, None])).reshape(-1, 3)
+        dense = np.concatenate([dense, p[-1:]])
         dist = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(dense[:, :2], axis=0).T))])
-        ground = np.asarray(terrain.height(dense[:, 0], dense[:, 1]))
+        ground = ground_height(h, dense[:, 0], dense[:, 1], x_min=ext[0], y_min=ext[2],
+                               cell_km=scenario.cell_km)
         if i == 0:
             prof.fill_between(dist, 0, ground, color="saddlebrown", alpha=0.4, label="terrain")
             prof.plot(dist, ground + scenario.uah.h_safe, "k:", lw=0.8, label="terrain + H_safe")

@@ -1,18 +1,16 @@
-"""Pictures of threat forecasts (matplotlib only; every function takes NumPy arrays).
+"""Pictures of a threat forecast: diffusion, no-fly zones and particle tracks.
 
-* :func:`plot_diffusion_sequence` — the diffused probability of each threat at a few
-  times (the paper's Fig. 19): one row per threat, one column per time, each row zoomed
-  on that threat's whole forecast so growth and drift are visible.
-* :func:`plot_zone_boundaries` — the final no-fly zone boundaries over the terrain (the
-  paper's Fig. 20), the area swept by each zone over the horizon, the threats' observed
-  positions and headings, and a zoomed panel per threat.
-* :func:`plot_particle_tracks` — a sample of Monte Carlo particle tracks per threat.
-* :func:`forecast_figures` — all three for a scenario and its forecast, written as PNGs.
-* :func:`plot_scenario` — the map, threats, S, T and paths with their altitude profiles
-  (defined in :mod:`uah_jax.plot_paths`, re-exported here).
-
-Zones are a few km across on maps of hundreds of km, so every figure pairs the whole map
-with zoomed panels.
+:func:`plot_diffusion_sequence` shows the diffused probability of each threat at a few
+times (the paper's Fig. 19; diffusion of eqs. 17–18), one row per threat, each row zoomed
+on that threat's whole forecast so growth and drift are visible.
+:func:`plot_zone_boundaries` shows the final no-fly zone boundaries over the terrain (the
+paper's Fig. 20; zones of sec. 3.2.4), the area swept by each zone over the horizon, the
+threats' observed positions and headings, and a zoomed panel per threat.
+:func:`plot_particle_tracks` shows a sample of the Monte Carlo particle tracks per threat.
+:func:`forecast_figures` writes all three for a scenario and its
+:class:`~uah_jax.threats.Forecast` as PNGs. The plotting functions take NumPy arrays and
+only draw; boundary cells come from :func:`uah_jax.threats.zones.zone_boundary`. How the
+forecast is built is described in ``docs/model.md`` §4 (zones and their boundary: §4.4).
 """
 
 from __future__ import annotations
@@ -21,24 +19,19 @@ import os
 
 import numpy as np
 
-from uah_jax.plot_paths import finish_map_axes, plot_scenario  # noqa: E402  (re-export)
+from uah_jax.plot._style import (
+    draw_relief,
+    finish_map_axes,
+    map_and_panels,
+    map_extent,
+    pyplot,
+    save_figure,
+    threat_label,
+)
+from uah_jax.threats.zones import zone_boundary
 
-__all__ = ["plot_scenario", "plot_diffusion_sequence", "plot_zone_boundaries",
-           "plot_particle_tracks", "forecast_figures", "THREAT_COLOURS"]
-
-THREAT_COLOURS = {"radar": "tab:blue", "missile": "tab:red", "gun": "tab:orange"}
-_KIND_NAMES = ("radar", "missile", "gun")
-_CYCLE = ("tab:blue", "tab:red", "tab:orange", "tab:green", "tab:purple", "tab:brown",
-          "tab:pink", "tab:olive", "tab:cyan", "tab:gray")
-
-
-def _plt():
-    import matplotlib
-
-    matplotlib.use("Agg", force=False)
-    import matplotlib.pyplot as plt
-
-    return plt
+__all__ = ["plot_diffusion_sequence", "plot_zone_boundaries", "plot_particle_tracks",
+           "forecast_figures"]
 
 
 def _grid_xy(shape, extent):
@@ -60,30 +53,12 @@ def _window(mask, extent, margin_km=4.0, min_km=16.0):
     return (cx - half, cx + half, cy - half, cy + half)
 
 
-def _map_and_panels(plt, n_panels, fig=None):
-    """A figure with the whole map on top and up to 6 zoomed panels per row below.
-
-    Returns ``(fig, gridspec, map_axes, n_columns)``; panel ``n`` is
-    ``gs[1 + n // n_columns, n % n_columns]``.
-    """
-    ncol = max(1, min(n_panels, 6))
-    nrow = int(np.ceil(n_panels / ncol))
-    if fig is None:
-        fig = plt.figure(figsize=(max(9.0, 2.4 * ncol), 9.0 + 2.6 * nrow),
-                         constrained_layout=True)
-    gs = fig.add_gridspec(1 + nrow, ncol, height_ratios=[3.4] + [1.0] * nrow)
-    return fig, gs, fig.add_subplot(gs[0, :]), ncol
-
-
-def _label(k, kinds):
-    if kinds is None:
-        return f"threat {k + 1}", _CYCLE[k % len(_CYCLE)]
-    kind = kinds[k] if isinstance(kinds[k], str) else _KIND_NAMES[int(kinds[k])]
-    return f"{k + 1}: {kind}", THREAT_COLOURS.get(kind, _CYCLE[k % len(_CYCLE)])
-
-
 def _pick_times(n_slices, n_times):
     return np.unique(np.linspace(0, n_slices - 1, max(1, n_times)).round().astype(int))
+
+
+def _active(n, active):
+    return [k for k in range(n) if active is None or bool(active[k])]
 
 
 def plot_diffusion_sequence(prob, times, extent, *, n_times=5, kinds=None, active=None,
@@ -101,12 +76,12 @@ def plot_diffusion_sequence(prob, times, extent, *, n_times=5, kinds=None, activ
         fig: a figure to draw into (default: a new one).
 
     Returns:
-        The matplotlib ``Figure``.
+        The matplotlib ``Figure``: one row of axes per active threat, one column per time.
     """
-    plt = _plt()
+    plt = pyplot()
     prob = np.asarray(prob, np.float64)
     times = np.asarray(times, np.float64)
-    k_all = [k for k in range(prob.shape[0]) if active is None or bool(active[k])]
+    k_all = _active(prob.shape[0], active)
     cols = _pick_times(prob.shape[1], n_times)
     if fig is None:
         fig = plt.figure(figsize=(2.6 * len(cols) + 1.2, 2.5 * len(k_all) + 0.8),
@@ -126,7 +101,7 @@ def plot_diffusion_sequence(prob, times, extent, *, n_times=5, kinds=None, activ
             if r == 0:
                 ax.set_title(f"t = {times[s] * 60:.0f} min", fontsize=9)
             if c == 0:
-                name, colour = _label(k, kinds)
+                name, colour = threat_label(k, kinds)
                 ax.set_ylabel(f"{name}\ny (km)", fontsize=8, color=colour)
             if r == len(k_all) - 1:
                 ax.set_xlabel("x (km)", fontsize=8)
@@ -135,27 +110,12 @@ def plot_diffusion_sequence(prob, times, extent, *, n_times=5, kinds=None, activ
     return fig
 
 
-def _boundary(mask):
-    pad = np.pad(mask, 1)
-    inner = pad[:-2, 1:-1] & pad[2:, 1:-1] & pad[1:-1, :-2] & pad[1:-1, 2:]
-    return mask & ~inner
-
-
-def _draw_terrain(ax, heights, extent):
-    # Light grey relief, so that the coloured threat overlays stand out on it.
-    h = np.asarray(heights, np.float64)
-    lo, hi = min(0.0, h.min()), max(h.max(), 1.0)
-    ax.imshow(h, origin="lower", extent=extent, cmap="Greys", vmin=lo - 0.15 * (hi - lo),
-              vmax=lo + 1.9 * (hi - lo), interpolation="bilinear")
-    if np.ptp(h) > 0:
-        ax.contour(h, levels=8, origin="lower", extent=extent, colors="k", linewidths=0.3,
-                   alpha=0.45)
-
-
 def _zone_layers(ax, zones_k, extent, colour, final_lw=1.6):
     xs, ys = _grid_xy(zones_k.shape[1:], extent)
     swept = np.any(zones_k, axis=0)
-    ax.contourf(xs, ys, swept.astype(float), levels=[0.5, 1.5], colors=[colour], alpha=0.25)
+    if swept.any():
+        ax.contourf(xs, ys, swept.astype(float), levels=[0.5, 1.5], colors=[colour],
+                    alpha=0.25)
     final = zones_k[-1].astype(float)
     if final.any():
         ax.contour(xs, ys, final, levels=[0.5], colors=[colour], linewidths=final_lw)
@@ -168,30 +128,34 @@ def plot_zone_boundaries(zones, heights, extent, *, times=None, kinds=None, acti
     Draws, per threat: the area swept by its zone over the horizon (light fill), the
     boundary of its zone at the last slice (line), its observed position and heading
     (marker and arrow) and, if ``radius`` is given, R_max around the final zone (dashed).
-    Below the map, one zoomed panel per threat.
+    Below the map, one zoomed panel per threat marks the boundary cells of the final zone
+    (:func:`~uah_jax.threats.zones.zone_boundary`) as squares.
 
     Args:
         zones: ``[K, S, H, W]`` bool zones.
         heights: ``[H, W]`` terrain heights, m.
         extent: ``(x_min, x_max, y_min, y_max)`` km.
         times: ``[S]`` slice times, h (for the title).
-        kinds, active: as in :func:`plot_diffusion_sequence`.
-        starts: ``[K, 2]`` observed positions, km. headings_deg: ``[K]`` headings.
+        kinds: ``[K]`` type names or codes (labels and colours).
+        active: ``[K]`` bool; inactive (padded) threats are skipped.
+        starts: ``[K, 2]`` observed positions, km.
+        headings_deg: ``[K]`` observed headings, degrees.
         radius: ``[K]`` R_max, km.
         title: figure title.
         fig: a figure to draw into.
 
     Returns:
-        The matplotlib ``Figure``.
+        The matplotlib ``Figure``. In the zoomed panel of threat ``k`` the boundary cells
+        are the line with gid ``"zone-boundary-{k}"`` (vertices at the cells' nodes).
     """
-    plt = _plt()
+    plt = pyplot()
     zones = np.asarray(zones, bool)
-    k_all = [k for k in range(zones.shape[0]) if active is None or bool(active[k])]
-    fig, gs, ax, ncol = _map_and_panels(plt, len(k_all), fig)
-    _draw_terrain(ax, heights, extent)
+    k_all = _active(zones.shape[0], active)
+    fig, gs, ax, ncol = map_and_panels(plt, len(k_all), fig)
+    draw_relief(ax, heights, extent)
     xs, ys = _grid_xy(zones.shape[2:], extent)
     for k in k_all:
-        name, colour = _label(k, kinds)
+        name, colour = threat_label(k, kinds)
         _zone_layers(ax, zones[k], extent, colour)
         if starts is not None:
             ax.plot(starts[k][0], starts[k][1], "o", ms=5, mfc="white", mec=colour, mew=1.5)
@@ -213,14 +177,14 @@ def plot_zone_boundaries(zones, heights, extent, *, times=None, kinds=None, acti
     t_end = "" if times is None else f" at t = {float(np.asarray(times)[-1]) * 60:.0f} min"
     ax.set_title("final no-fly zone boundaries (line), area swept over the horizon (fill)"
                  + (", R_max (dashed)" if radius is not None else ""), fontsize=9)
+    boundary = zone_boundary(zones[:, -1])
     for n, k in enumerate(k_all):
         zx = fig.add_subplot(gs[1 + n // ncol, n % ncol])
-        _draw_terrain(zx, heights, extent)
-        name, colour = _label(k, kinds)
+        draw_relief(zx, heights, extent)
+        name, colour = threat_label(k, kinds)
         _zone_layers(zx, zones[k], extent, colour)
-        b = _boundary(zones[k, -1])
-        ii, jj = np.nonzero(b)
-        zx.plot(xs[jj], ys[ii], "s", ms=2.0, color=colour)
+        ii, jj = np.nonzero(boundary[k])
+        zx.plot(xs[jj], ys[ii], "s", ms=2.0, color=colour, gid=f"zone-boundary-{k}")
         if starts is not None:
             zx.plot(starts[k][0], starts[k][1], "o", ms=4, mfc="white", mec="k")
         win = _window(np.any(zones[k], axis=0), extent)
@@ -238,11 +202,13 @@ def plot_particle_tracks(tracks_x, tracks_y, heights, extent, *, n_tracks=25, ki
     """A random sample of particle tracks per threat, over the terrain.
 
     Args:
-        tracks_x, tracks_y: ``[K, S, P]`` particle positions, km.
+        tracks_x: ``[K, S, P]`` particle x positions, km.
+        tracks_y: ``[K, S, P]`` particle y positions, km.
         heights: ``[H, W]`` terrain heights, m.
         extent: ``(x_min, x_max, y_min, y_max)`` km.
         n_tracks: tracks drawn per threat.
-        kinds, active: as in :func:`plot_diffusion_sequence`.
+        kinds: ``[K]`` type names or codes (labels and colours).
+        active: ``[K]`` bool; inactive (padded) threats are skipped.
         seed: NumPy seed of the sample.
         title: figure title.
         fig: a figure to draw into.
@@ -250,17 +216,18 @@ def plot_particle_tracks(tracks_x, tracks_y, heights, extent, *, n_tracks=25, ki
     Returns:
         The matplotlib ``Figure``.
     """
-    plt = _plt()
+    plt = pyplot()
     tx = np.asarray(tracks_x, np.float64)
     ty = np.asarray(tracks_y, np.float64)
-    k_all = [k for k in range(tx.shape[0]) if active is None or bool(active[k])]
+    heights = np.asarray(heights, np.float64)
+    k_all = _active(tx.shape[0], active)
     rng = np.random.default_rng(seed)
-    fig, gs, ax, ncol = _map_and_panels(plt, len(k_all), fig)
-    _draw_terrain(ax, heights, extent)
+    fig, gs, ax, ncol = map_and_panels(plt, len(k_all), fig)
+    draw_relief(ax, heights, extent)
     picks = {}
     for k in k_all:
         picks[k] = rng.choice(tx.shape[2], size=min(n_tracks, tx.shape[2]), replace=False)
-        name, colour = _label(k, kinds)
+        name, colour = threat_label(k, kinds)
         for p in picks[k]:
             ax.plot(tx[k, :, p], ty[k, :, p], color=colour, lw=0.6, alpha=0.6)
         ax.plot(tx[k, -1, picks[k]], ty[k, -1, picks[k]], ".", ms=2, color=colour)
@@ -270,8 +237,8 @@ def plot_particle_tracks(tracks_x, tracks_y, heights, extent, *, n_tracks=25, ki
                  fontsize=9)
     for n, k in enumerate(k_all):
         zx = fig.add_subplot(gs[1 + n // ncol, n % ncol])
-        _draw_terrain(zx, np.asarray(heights), extent)
-        name, colour = _label(k, kinds)
+        draw_relief(zx, heights, extent)
+        name, colour = threat_label(k, kinds)
         for p in picks[k]:
             zx.plot(tx[k, :, p], ty[k, :, p], color=colour, lw=0.7, alpha=0.7)
         zx.plot(tx[k, 0, 0], ty[k, 0, 0], "o", ms=4, mfc="white", mec="k")
@@ -291,45 +258,58 @@ def plot_particle_tracks(tracks_x, tracks_y, heights, extent, *, n_tracks=25, ki
 def forecast_figures(scenario, forecast, out_dir, *, n_times=5, n_tracks=25, dpi=110):
     """Writes the three forecast pictures of ``forecast`` (of ``scenario``) as PNGs.
 
+    Each PNG is written atomically (a temporary file, then ``os.replace``), so a failure
+    never leaves a partial picture under the final name.
+
+    Args:
+        scenario: the :class:`~uah_jax.Scenario` that was forecast.
+        forecast: its :class:`~uah_jax.threats.Forecast` (the dense ``prob`` and ``zones``
+            are read once each).
+        out_dir: output folder (created if missing).
+        n_times: columns of the diffusion picture.
+        n_tracks: particle tracks drawn per threat.
+        dpi: resolution of the PNGs.
+
     Returns:
-        The list of written paths: ``{name}_diffusion.png``, ``{name}_zones.png``,
-        ``{name}_tracks.png`` in ``out_dir``.
+        The written paths: ``{name}_diffusion.png``, ``{name}_zones.png`` and
+        ``{name}_tracks.png`` in ``out_dir``, ``name`` being the scenario's name.
+
+    Raises:
+        OSError: if ``out_dir`` cannot be created or written.
     """
-    plt = _plt()
+    plt = pyplot()
     os.makedirs(out_dir, exist_ok=True)
-    x0, x1, y0, y1 = scenario.bounds[:4]
-    extent = (x0, x1, y0, y1)
-    heights = np.asarray(scenario.heights())
+    extent = map_extent(scenario)
+    heights = np.asarray(scenario.heights(), np.float64)
     kinds = [t.kind for t in scenario.threats]
     k = len(kinds)
     active = np.asarray(forecast.active)[:k]
-    times = np.asarray(forecast.times)
-    out = []
+    times = np.asarray(forecast.times, np.float64)
+    prob = np.asarray(forecast.prob)[:k]
+    zones = np.asarray(forecast.zones)[:k]
+    tx = np.asarray(forecast.tracks.x)[:k]
+    ty = np.asarray(forecast.tracks.y)[:k]
+    heading = np.asarray(forecast.tracks.heading)[:k]
+    radius = np.asarray(forecast.radius)[:k]
     name = scenario.name
-    fig = plot_diffusion_sequence(np.asarray(forecast.prob)[:k], times, extent,
-                                  n_times=n_times, kinds=kinds, active=active,
-                                  title=f"{name}: diffusion of the predicted threat "
-                                        "distribution (eqs. 17-18)")
-    out.append(os.path.join(out_dir, f"{name}_diffusion.png"))
-    fig.savefig(out[-1], dpi=dpi)
-    plt.close(fig)
-    fig = plot_zone_boundaries(
-        np.asarray(forecast.zones)[:k], heights, extent, times=times, kinds=kinds,
-        active=active,
-        starts=np.asarray(np.stack([forecast.tracks.x[:k, 0, 0], forecast.tracks.y[:k, 0, 0]],
-                                   -1)),
-        headings_deg=45.0 * np.asarray(forecast.tracks.heading[:k, 0, 0]),
-        radius=np.asarray(forecast.radius)[:k],
-        title=f"{name}: dynamic no-fly zones at t = {times[-1] * 60:.0f} min")
-    out.append(os.path.join(out_dir, f"{name}_zones.png"))
-    fig.savefig(out[-1], dpi=dpi)
-    plt.close(fig)
-    fig = plot_particle_tracks(np.asarray(forecast.tracks.x)[:k],
-                               np.asarray(forecast.tracks.y)[:k], heights, extent,
-                               n_tracks=n_tracks, kinds=kinds, active=active,
-                               title=f"{name}: Monte Carlo particle tracks "
-                                     f"({forecast.tracks.x.shape[2]} per threat)")
-    out.append(os.path.join(out_dir, f"{name}_tracks.png"))
-    fig.savefig(out[-1], dpi=dpi)
-    plt.close(fig)
+    figures = (
+        ("diffusion", lambda: plot_diffusion_sequence(
+            prob, times, extent, n_times=n_times, kinds=kinds, active=active,
+            title=f"{name}: diffusion of the predicted threat distribution (eqs. 17-18)")),
+        ("zones", lambda: plot_zone_boundaries(
+            zones, heights, extent, times=times, kinds=kinds, active=active,
+            starts=np.stack([tx[:, 0, 0], ty[:, 0, 0]], -1),
+            headings_deg=45.0 * heading[:, 0, 0], radius=radius,
+            title=f"{name}: dynamic no-fly zones at t = {times[-1] * 60:.0f} min")),
+        ("tracks", lambda: plot_particle_tracks(
+            tx, ty, heights, extent, n_tracks=n_tracks, kinds=kinds, active=active,
+            title=f"{name}: Monte Carlo particle tracks ({tx.shape[2]} per threat)")),
+    )
+    out = []
+    for suffix, draw in figures:
+        fig = draw()
+        try:
+            out.append(save_figure(fig, os.path.join(out_dir, f"{name}_{suffix}.png"), dpi=dpi))
+        finally:
+            plt.close(fig)
     return out

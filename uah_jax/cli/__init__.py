@@ -1,0 +1,69 @@
+"""The ``uah-jax`` command line: one module per command, on top of the library.
+
+Commands:
+
+* ``uah-jax show SCENARIO [--out DIR] [--n N]``: cost breakdown of the straight S→T
+  line and a PNG of the terrain, threats, S, T and that line (:mod:`uah_jax.cli.show`).
+* ``uah-jax forecast SCENARIO [--out DIR] [--seed S] [--particles P] [--horizon H]``:
+  Monte Carlo threat forecast; writes the diffusion sequence (paper Fig. 19), the no-fly
+  zone boundaries (Fig. 20) and sampled particle tracks (:mod:`uah_jax.cli.forecast`).
+
+``SCENARIO`` is a preset name (``map1``, ``map2``) or a scenario JSON file. A user error
+(a missing or invalid file, a bad option value, an unwritable output folder) prints one
+line, ``uah-jax: error: <message>``, on stderr and exits with status 2.
+
+Adding a command: a module ``uah_jax/cli/<name>.py`` with ``add_parser(subparsers)``
+(returns its ``ArgumentParser``) and ``run(args) -> int`` (raises
+:class:`~uah_jax.cli._common.CliError` for user errors), listed in :data:`COMMANDS`.
+The library never imports this package.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from uah_jax.cli import forecast, show
+from uah_jax.cli._common import CliError, one_line
+
+__all__ = ["main", "build_parser", "COMMANDS"]
+
+#: The command modules, in the order ``uah-jax --help`` lists them.
+COMMANDS = (show, forecast)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The ``uah-jax`` argument parser with every command of :data:`COMMANDS`.
+
+    Returns:
+        An ``ArgumentParser``; parsed arguments carry the command's ``run`` as ``_run``.
+    """
+    p = argparse.ArgumentParser(
+        prog="uah-jax", description="Ground-threat-prediction path planning for an unmanned "
+        "autonomous helicopter: scenario costs, threat forecasts and their pictures.")
+    sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    for command in COMMANDS:
+        command.add_parser(sub).set_defaults(_run=command.run)
+    return p
+
+
+def main(argv=None) -> int:
+    """Runs ``uah-jax`` with ``argv`` (default: ``sys.argv[1:]``).
+
+    Args:
+        argv: the arguments after the program name.
+
+    Returns:
+        The exit status: 0 on success, 2 for a user error (reported on stderr as
+        ``uah-jax: error: <message>``).
+
+    Raises:
+        SystemExit: from ``argparse`` for ``--help`` (status 0) and malformed command
+            lines (status 2, with its usage message).
+    """
+    args = build_parser().parse_args(argv)
+    try:
+        return int(args._run(args) or 0)
+    except CliError as e:
+        print(f"uah-jax: error: {one_line(e)}", file=sys.stderr)
+        return 2

@@ -1,0 +1,68 @@
+"""``uah-jax show SCENARIO [--out DIR] [--n N]``: the cost of the straight S→T line and a
+picture of the scenario.
+
+Prints the scenario's size, then the cost breakdown (eq. 19: f1, f2, f3 and the
+penalties g1–g3, each with its weight) of the straight S→T line with ``N`` waypoints
+(:func:`uah_jax.straight_line`), and writes ``DIR/<name>_show.png``: the terrain, the
+threats' R_max circles, S, T, the line and its altitude profile
+(:func:`uah_jax.plot.plot_scenario`). The cost model is described in ``docs/model.md`` §5.
+"""
+
+from __future__ import annotations
+
+import os
+
+import numpy as np
+
+import uah_jax
+from uah_jax.cli._common import CliError, check_out_dir, format_terms, load_scenario, write_png
+from uah_jax.plot import plot_scenario
+
+__all__ = ["add_parser", "run"]
+
+
+def add_parser(subparsers):
+    """Adds ``show`` to an ``argparse`` subparsers object.
+
+    Args:
+        subparsers: the object returned by ``ArgumentParser.add_subparsers``.
+
+    Returns:
+        The new ``ArgumentParser``.
+    """
+    p = subparsers.add_parser("show", help="cost of the straight S->T line and a picture",
+                              description=__doc__.split("\n\n")[0].replace("``", ""))
+    p.add_argument("scenario", help="map1, map2 or a scenario .json file")
+    p.add_argument("--out", default="out", help="output folder (default: out)")
+    p.add_argument("--n", type=int, default=20, help="number of waypoints (default: 20)")
+    return p
+
+
+def run(args) -> int:
+    """Runs ``show`` for parsed ``args`` (``scenario``, ``out``, ``n``).
+
+    Returns:
+        0 on success.
+
+    Raises:
+        CliError: a bad ``--n``, scenario or output folder.
+    """
+    if args.n < 1:
+        raise CliError(f"--n must be >= 1 (got {args.n})")
+    scenario = load_scenario(args.scenario)
+    check_out_dir(args.out)
+    problem = uah_jax.make_problem(scenario, n_waypoints=args.n)
+    E = uah_jax.straight_line(problem)
+    terms = uah_jax.cost_terms(problem, E)
+    total = uah_jax.path_cost(problem, E)
+    print(f"scenario {scenario.name}: {len(scenario.threats)} threats, map "
+          f"{scenario.extent[0]:g} x {scenario.extent[1]:g} km, terrain "
+          f"{scenario.grid_shape[1]} x {scenario.grid_shape[0]} nodes")
+    print(f"straight S->T line, n = {args.n} waypoints, "
+          f"segment_samples = {problem.segment_samples}:")
+    print(format_terms(problem, terms, total))
+    waypoints = np.asarray(uah_jax.decode(problem, E))
+    fig = plot_scenario(scenario, paths=[waypoints], labels=["straight S→T line"])
+    path = write_png(fig, os.path.join(args.out, f"{scenario.name}_show.png"))
+    print(f"wrote {path}")
+    return 0
