@@ -1,6 +1,6 @@
 """uah_jax: ground-threat-prediction path planning for an unmanned autonomous helicopter."""
 
-from uah_jax import optim, plot, scenarios
+from uah_jax import optim, plot, scenarios, testfns
 from uah_jax.cost import (
     CostTerms,
     Problem,
@@ -38,7 +38,8 @@ from uah_jax.threats import (
 __version__ = "0.1.0"
 
 __all__ = [
-    "optim", "plot", "scenarios", "Scenario", "Threat", "UAHParams", "CostParams", "MotionParams",
+    "optim", "plot", "scenarios", "testfns", "Scenario", "Threat", "UAHParams", "CostParams",
+    "MotionParams",
     "MotionTable", "TerrainSpec", "Terrain", "StaticField", "ThreatField", "static_field",
     "forecast", "Forecast", "GridField", "DiscField",
     "Problem", "make_problem", "decode", "CostTerms", "cost_terms", "path_cost",
