@@ -375,7 +375,9 @@ def test_disc_field_approximates_grid_field(fc1, map1, key):
     dd, hd = disc.sample(x, y, t)
     assert dd.shape == hd.shape == (4, 3000)
     err = np.abs(np.sqrt(np.asarray(dg)) - np.sqrt(np.asarray(dd)))
-    assert err.max() <= 3 * map1.cell_km
+    # The clouds of the default speed model ("recover") spread ~20 km in 0.5 h and are
+    # not round: the disc is a looser fit there than for compact zones.
+    assert err.max() <= 5 * map1.cell_km and err.mean() <= map1.cell_km
     pb = uah_jax.make_problem(map1, field=disc)
     assert np.isfinite(float(uah_jax.path_cost(pb, 0.5 * (pb.lower + pb.upper))))
     # A static threat: its disc collapses on the threat's node.

@@ -179,7 +179,7 @@ def _u_for(turn, p):
 @pytest.mark.parametrize("turn, factor", [(-2, 0.5), (-1, 0.75), (1, 0.75), (2, 0.5)])
 def test_turn_reduces_speed_by_angle(turn, factor):
     terrain = plane()
-    prm = motion.step_params(TABLE["radar"], 1, dt=0.1, t_total=1.0)
+    prm = motion.step_params(TABLE["radar"], 1, dt=0.1, t_total=1.0, speed_model="paper")
     p = 0.7 * 0.8 * 0.8
     new, info = motion.step_with_uniform(_u_for(turn, p), state(speed=30.0), prm, terrain,
                                          0.5)
@@ -194,7 +194,7 @@ def test_turn_reduces_speed_by_angle(turn, factor):
 
 def test_straight_step_accelerates_below_mean_flat():
     terrain = plane()
-    prm = motion.step_params(TABLE["radar"], 1, dt=0.1, t_total=1.0)
+    prm = motion.step_params(TABLE["radar"], 1, dt=0.1, t_total=1.0, speed_model="paper")
     p = 0.7 * 0.45 * 0.8  # v < mean -> tau2
     new, info = motion.step_with_uniform(_u_for(0, p), state(speed=10.0), prm, terrain, 0.5)
     assert int(info.turn) == 0
@@ -205,7 +205,7 @@ def test_straight_step_accelerates_below_mean_flat():
 
 def test_straight_step_accelerates_below_mean_uphill():
     terrain = plane(ax=200.0)  # 200 m per km
-    prm = motion.step_params(TABLE["radar"], 1, dt=0.1, t_total=1.0)
+    prm = motion.step_params(TABLE["radar"], 1, dt=0.1, t_total=1.0, speed_model="paper")
     st = state(speed=10.0)
     # p with the uphill straight-ahead slope; pick the straight candidate.
     _, info0 = motion.step_with_uniform(jnp.float32(0.0), st, prm, terrain, 0.5)
@@ -258,3 +258,60 @@ def test_step_params_validation(kw, match):
     intention = args.pop("intention")
     with pytest.raises(ValueError, match=match):
         motion.step_params(TABLE["radar"], intention, **args)
+
+
+# -- speed_model="recover" (the default) ---------------------------------------------
+
+
+@pytest.mark.parametrize("turn, factor", [(0, 1.0), (-1, 0.75), (2, 0.5)])
+def test_recover_accelerates_after_every_step(turn, factor):
+    terrain = plane()
+    prm = motion.step_params(TABLE["radar"], 1, dt=0.1, t_total=1.0)
+    v = 10.0 if turn == 0 else 30.0
+    p = 0.7 * (0.45 if v < 25 else 0.8) * 0.8
+    new, info = motion.step_with_uniform(_u_for(turn, p), state(speed=v), prm, terrain, 0.0)
+    assert int(info.turn) == turn
+    v1 = v * factor  # the turn slow-down first
+    # eq. 14 with Gamma = (1 - Pi_i) Xi_t, Xi_t = 1 on flat ground, no t/T ramp
+    want = v1 + 0.3 * (25.0 - v1) if v1 < 25.0 else v1
+    assert float(new.speed) == pytest.approx(want, abs=1e-4)
+
+
+def test_recover_uses_previous_speed_in_terrain_factor():
+    terrain = plane(ax=200.0)
+    prm = motion.step_params(TABLE["radar"], 1, dt=0.1, t_total=1.0)
+    st = state(speed=10.0)
+    _, info0 = motion.step_with_uniform(jnp.float32(0.0), st, prm, terrain, 0.5)
+    new, info = motion.step_with_uniform(_u_for(0, float(info0.p)), st, prm, terrain, 0.5)
+    xi_t = (math.pi - math.atan(0.2)) / math.pi  # 1 km east at v = 10 km/h climbs 200 m
+    assert float(new.speed) == pytest.approx(10 + 0.3 * xi_t * 15, abs=1e-4)
+
+
+def _mean_speed_fraction(speed_model, key, kind="gun", steps=90, n=256):
+    terrain = Terrain.from_array(np.zeros((201, 201)), 1.0)  # flat 200 x 200 km
+    prm = motion.step_params(TABLE[kind], 1, dt=DT, t_total=steps * DT,
+                             speed_model=speed_model)
+    v0 = TABLE[kind].mean_speed_kmh
+    st = motion.ThreatState(jnp.full(n, 100.0), jnp.full(n, 100.0),
+                            jnp.zeros(n, jnp.int32), jnp.full(n, v0, jnp.float32))
+    one = jax.vmap(motion.step, in_axes=(0, 0, None, None, None))
+
+    def body(s, xs):
+        kk, i = xs
+        new, _ = one(jax.random.split(kk, n), s, prm, terrain, i * DT)
+        return new, new.speed
+
+    _, v = jax.lax.scan(body, st, (jax.random.split(key, steps), jnp.arange(steps)))
+    return float(jnp.mean(v)) / v0
+
+
+@pytest.mark.parametrize("kind", ["radar", "missile", "gun"])
+def test_recover_mean_speed_between_half_and_full_mean_on_flat_map(key, kind):
+    frac = _mean_speed_fraction("recover", key, kind)
+    assert 0.5 <= frac <= 1.0
+    assert _mean_speed_fraction("paper", key, kind) < 0.4  # the collapse of the literal reading
+
+
+def test_speed_model_validation():
+    with pytest.raises(ValueError, match="speed_model"):
+        motion.step_params(TABLE["radar"], 1, dt=DT, t_total=1.0, speed_model="fast")

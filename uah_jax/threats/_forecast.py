@@ -1,6 +1,7 @@
 """Monte Carlo ground-threat forecast → occupancy → diffusion → no-fly zones → distances.
 
-The pipeline of the paper's Fig. 8 and Fig. 10 (sec. 3.2; SPEC §4), one jitted program:
+The pipeline of the paper's Fig. 8 and Fig. 10 (sec. 3.2; ``docs/model.md``), one jitted
+program:
 
 1. **simulate**: from each threat's current (observed) state, ``particles`` independent
    copies follow the motion model of :mod:`uah_jax.threats.motion` for ``S - 1`` steps
@@ -16,20 +17,30 @@ The pipeline of the paper's Fig. 8 and Fig. 10 (sec. 3.2; SPEC §4), one jitted 
 6. **pack** them for the cost as a :class:`~uah_jax.threats.grid_field.GridField`.
 
 Slice ``s`` is at time ``t0 + s · dt_h`` (slice 0 = the observed state); the motion step
-equals the slice interval (SPEC §8).
+equals the slice interval.
 
-**Crops.** A threat's particle cloud at one slice covers a few km (Table 3's threats
-slow down at every turn), so steps 2–4 work on a ``crop_cells × crop_cells`` window of
-the grid placed on the cloud (the rest of the grid is exactly 0); only the distance
-field covers the whole map. This makes a Map 2 forecast ~20 times cheaper. If a cloud
-plus the kernel does not fit its crop, the particles outside are moved to the crop's
-border (``Forecast.fits`` is ``False`` there and :func:`forecast` warns): raise
-``crop_cells``. The dense ``[K, S, H, W]`` arrays (``prob``, ``zones``, ``occupancy``,
-``distance``, ``near_height``) are properties computed on demand.
+**Crops.** A threat's particle cloud at one slice covers a bounded window (with the
+default ``speed_model="recover"`` and Table 3's threats, at most ~45 km across on Map 1
+and ~75 km on Map 2 over their default horizons), so steps 2–4 work on a
+``crop_cells × crop_cells`` window of the grid placed on the cloud (the rest of the grid
+is exactly 0); only the distance field covers the whole map. The defaults (64 cells,
+48 distance rows) hold the presets' clouds and zones. If a cloud plus the kernel does
+not fit its crop, the particles outside are moved to the crop's border
+(``Forecast.fits`` is ``False`` there and :func:`forecast` warns): raise ``crop_cells``.
+The dense ``[K, S, H, W]`` arrays (``prob``, ``zones``, ``occupancy``, ``distance``,
+``near_height``) are properties computed on demand.
+
+**Diffusion width.** With ``sigma_growth="sqrt"`` (default) slice s is diffused with
+``sigma_t = sigma · min(sqrt((t_s - t0) / 1 h), 1)`` (no diffusion at ``t0``: the zone
+is then the observed cells, and a stationary threat's distance field agrees with its
+static field to within a cell); ``"none"`` uses ``sigma`` at every slice (eq. 17 as
+printed). All kernels share one static size set by ``max_sigma``.
 
 Shapes depend only on the grid, the number of threats (or ``pad_to``), ``particles``,
-``crop_cells`` and the number of slices ``S = ceil(horizon_h / dt_h) + 1``: repeated
-forecasts with the same configuration reuse one compiled program.
+``crop_cells``, ``distance_rows``, the kernel size and the number of slices
+``S = ceil(horizon_h / dt_h) + 1``: repeated forecasts with the same configuration reuse
+one compiled program, whatever ``t0``, ``states`` and the :class:`ForecastParams`
+numbers (``coverage``, ``sigma``, ...) are.
 """
 
 from __future__ import annotations
@@ -48,36 +59,45 @@ from jax import lax
 from uah_jax.scenario import Scenario
 from uah_jax.terrain import Terrain
 from uah_jax.threats import motion as _motion
-from uah_jax.threats.diffusion import diffuse, diffusion_kernel
+from uah_jax.threats.diffusion import diffuse
 from uah_jax.threats.distance import zone_distance_table
 from uah_jax.threats.grid_field import FAR_KM, GridField
 from uah_jax.threats.motion import StepParams, ThreatState
+from uah_jax.threats.slots import threat_slots
 from uah_jax.threats.zones import no_fly_zones
 
-__all__ = ["Forecast", "ForecastConfig", "forecast", "default_horizon", "simulate",
-           "crop_origins", "occupancy_crops"]
+__all__ = ["Forecast", "ForecastConfig", "ForecastParams", "forecast", "default_horizon",
+           "simulate", "crop_origins", "occupancy_crops", "slice_kernels", "kernel_radius",
+           "OPTION_NAMES", "SIGMA_GROWTH"]
 
 
 @dataclasses.dataclass(frozen=True)
 class ForecastConfig:
-    """Options of :func:`forecast` (frozen, hashable; each one is a keyword there).
+    """Shape-setting and structural options of :func:`forecast` (frozen, hashable).
+
+    Each field is a keyword of :func:`forecast`; the numbers that only enter the
+    computation as values are in :class:`ForecastParams` (traced: sweeping them reuses
+    one compiled program and can be ``vmap``-ped).
 
     Attributes:
         particles: Monte Carlo particles per threat.
-        dt_h: motion step = slice interval, h (default 2 simulated minutes).
-        mu, sigma: diffusion error mean and standard deviation, km (eq. 17);
-            ``sigma=0`` disables diffusion.
-        truncate: kernel radius in sigmas (3).
+        dt_h: motion step = slice interval, h (default 2 simulated minutes); with the
+            horizon it sets the number of slices ``S``.
+        truncate: kernel radius in sigmas (3): weights at ``l > truncate · sigma_t`` are 0.
+        max_sigma: static bound on ``sigma`` (km) that sets the kernel's array size,
+            ``2 floor(truncate · max_sigma / cell) + 1``; ``None``: the given ``sigma``
+            (must then be concrete). Give it to sweep or ``vmap`` over ``sigma``.
         normalize_kernel: ``True``: kernel sums to 1 and each slice keeps its mass;
             ``False``: the paper's raw kernel (eq. 17).
-        coverage: mass fraction held by a no-fly zone, in (0, 1].
+        sigma_growth: ``"sqrt"`` (default): the kernel width grows with the elapsed
+            time, ``sigma_t = sigma · min(sqrt((t - t0) / 1 h), 1)``, no diffusion at
+            ``t0``; ``"none"``: ``sigma`` at every slice (eq. 17 as printed).
+        speed_model: ``"recover"`` (default) or ``"paper"``: the speed update reading of
+            eqs. 13–16 (see :mod:`uah_jax.threats.motion`).
         slope_block: block candidate directions steeper than the type's max slope
-            (extension, SPEC §3; ``False``: only eqs. 10–11 act).
-        flat_deg: slope (degrees) at or below which terrain counts as flat (eqs. 10–11).
-        lookahead_cells: minimal slope look-ahead, in terrain cells (see
-            :func:`~uah_jax.threats.motion.step_params`).
+            (extension; ``False``: only eqs. 10–11 act).
         hold_stopped: a threat whose (observed) speed is exactly 0 is a static threat
-            (SPEC §5.2, "speed 0, no prediction"): its particles stay put.
+            ("speed 0, no prediction"): its particles stay put.
         crop_cells: side of the window that holds a cloud's histogram, diffusion and
             zone (see module docstring); clipped to the grid.
         distance_rows: rows of the distance column pass; distances are exact when a
@@ -87,22 +107,20 @@ class ForecastConfig:
             conversion runs inside XLA's gather loop).
         pad_to: pad the threat axis to this many (inactive) slots; ``None``: no padding.
         check: warn when a cloud overflows its crop or a zone its distance rows (one
-            device-to-host read after the forecast).
+            device-to-host read after the forecast; skipped under ``jit``/``vmap``).
     """
 
     particles: int = 512
     dt_h: float = 2.0 / 60.0
-    mu: float = 0.0
-    sigma: float = 2.0
     truncate: float = 3.0
+    max_sigma: float | None = None
     normalize_kernel: bool = True
-    coverage: float = 0.95
+    sigma_growth: str = "sqrt"
+    speed_model: str = "recover"
     slope_block: bool = True
-    flat_deg: float = 0.5
-    lookahead_cells: float = 1.0
     hold_stopped: bool = True
-    crop_cells: int = 48
-    distance_rows: int = 16
+    crop_cells: int = 64
+    distance_rows: int = 48
     field_dtype: str = "float32"
     pad_to: int | None = None
     check: bool = True
@@ -115,31 +133,95 @@ class ForecastConfig:
             v = getattr(self, nm)
             if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
                 bad(nm, "must be an integer >= 1")
-        for nm in ("dt_h", "mu", "sigma", "truncate", "coverage", "flat_deg",
-                   "lookahead_cells"):
+        for nm in ("dt_h", "truncate") + (() if self.max_sigma is None else ("max_sigma",)):
             v = getattr(self, nm)
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
                 bad(nm, "must be a finite number")
         if self.dt_h <= 0:
             bad("dt_h", "must be > 0")
-        if self.sigma < 0:
-            bad("sigma", "must be >= 0")
         if self.truncate <= 0:
             bad("truncate", "must be > 0")
-        if not 0 < self.coverage <= 1:
-            bad("coverage", "must be in (0, 1]")
-        if self.flat_deg < 0:
-            bad("flat_deg", "must be >= 0")
-        if self.lookahead_cells < 0:
-            bad("lookahead_cells", "must be >= 0")
+        if self.max_sigma is not None and self.max_sigma < 0:
+            bad("max_sigma", "must be None or >= 0")
         if self.distance_rows > self.crop_cells:
             bad("distance_rows", f"must be <= `crop_cells` (={self.crop_cells})")
         if self.field_dtype not in ("float16", "float32"):
             bad("field_dtype", "must be 'float16' or 'float32'")
+        if self.sigma_growth not in SIGMA_GROWTH:
+            bad("sigma_growth", f"must be one of {SIGMA_GROWTH}")
+        if self.speed_model not in _motion.SPEED_MODELS:
+            bad("speed_model", f"must be one of {_motion.SPEED_MODELS}")
         if self.pad_to is not None and (isinstance(self.pad_to, bool)
                                         or not isinstance(self.pad_to, (int, np.integer))
                                         or self.pad_to < 1):
             bad("pad_to", "must be None or an integer >= 1")
+
+
+class ForecastParams(NamedTuple):
+    """The numbers of :func:`forecast` that reach the compiled program as data.
+
+    Any of them may be a JAX array or tracer (``jax.vmap`` over ``coverage``, a Python
+    loop over ``sigma`` without recompiling); concrete values are validated.
+
+    Attributes:
+        coverage: mass fraction held by a no-fly zone, in (0, 1] (default 0.95).
+        sigma: diffusion standard deviation, km (eq. 17; default 2); 0 = no diffusion.
+        mu: diffusion error mean, km (eq. 17; default 0).
+        flat_deg: slope (degrees) at or below which terrain counts as flat (eqs. 10–11).
+        lookahead_cells: minimal slope look-ahead, in terrain cells (see
+            :func:`~uah_jax.threats.motion.step_params`).
+        obs_sigma_km: standard deviation (km) of the observation noise of the given
+            states: each particle starts at the observed position plus an independent
+            normal offset in x and y (clipped to the map); default 0 (exact states).
+    """
+
+    coverage: float = 0.95
+    sigma: float = 2.0
+    mu: float = 0.0
+    flat_deg: float = 0.5
+    lookahead_cells: float = 1.0
+    obs_sigma_km: float = 0.0
+
+
+#: The kernel-width schedules of :class:`ForecastConfig` ``sigma_growth``.
+SIGMA_GROWTH = ("sqrt", "none")
+_CONFIG_NAMES = tuple(f.name for f in dataclasses.fields(ForecastConfig))
+_PARAM_NAMES = ForecastParams._fields
+#: Every keyword :func:`forecast` accepts besides ``t0``, ``horizon_h`` and ``states``.
+OPTION_NAMES = _CONFIG_NAMES + _PARAM_NAMES
+
+
+def _is_tracer(v) -> bool:
+    return isinstance(v, jax.core.Tracer)
+
+
+def _check_params(fp: ForecastParams, min_max_slope: float) -> None:
+    """Validates the concrete entries of ``fp`` (tracers are skipped)."""
+    def val(name):
+        v = getattr(fp, name)
+        if _is_tracer(v):
+            return None
+        try:
+            a = np.asarray(v, np.float64)
+        except (TypeError, ValueError):
+            raise TypeError(f"`{name}` (={v!r}) must be a number") from None
+        if a.ndim != 0 or isinstance(v, bool):
+            raise TypeError(f"`{name}` (={v!r}) must be a scalar number")
+        if not math.isfinite(float(a)):
+            raise ValueError(f"`{name}` (={v!r}) must be a finite number")
+        return float(a)
+
+    rules = (("coverage", lambda v: 0 < v <= 1, "must be in (0, 1]"),
+             ("sigma", lambda v: v >= 0, "must be >= 0"),
+             ("mu", lambda v: True, ""),
+             ("flat_deg", lambda v: 0 <= v < min_max_slope,
+              f"must be in [0, {min_max_slope}) (the smallest max slope of the types)"),
+             ("lookahead_cells", lambda v: v >= 0, "must be >= 0"),
+             ("obs_sigma_km", lambda v: v >= 0, "must be >= 0"))
+    for name, ok, rule in rules:
+        v = val(name)
+        if v is not None and not ok(v):
+            raise ValueError(f"`{name}` (={getattr(fp, name)!r}) {rule}")
 
 
 class Forecast(NamedTuple):
@@ -245,7 +327,7 @@ def _uncrop(crops, origin, shape):
 
 
 def default_horizon(scenario: Scenario) -> float:
-    """1.5 × the straight S→T flight time at the UAH speed, h (SPEC §8)."""
+    """1.5 × the straight S→T flight time at the UAH speed, h."""
     sx, sy, _ = scenario.start
     tx, ty, _ = scenario.target
     return 1.5 * math.hypot(tx - sx, ty - sy) / scenario.uah.speed_kmh
@@ -256,11 +338,24 @@ def default_horizon(scenario: Scenario) -> float:
 # ---------------------------------------------------------------------------------------
 
 def simulate(key, init: ThreatState, params: StepParams, terrain: Terrain, t0, n_slices: int,
-             particles: int) -> ThreatState:
-    """Particle states ``[K, S, P]`` (slice 0 = ``init``); ``init``/``params`` are ``[K]``."""
+             particles: int, obs_sigma=0.0, active=None) -> ThreatState:
+    """Particle states ``[K, S, P]`` (slice 0 = ``init``); ``init``/``params`` are ``[K]``.
+
+    With ``obs_sigma > 0`` (km) each particle of an ``active`` threat starts at the given
+    position plus an independent normal offset (observation noise), clipped to the map.
+    """
     k = init.x.shape[0]
     u = jax.random.uniform(key, (n_slices - 1, k, particles), jnp.float32)
     state0 = jax.tree.map(lambda a: jnp.broadcast_to(a[:, None], (k, particles)), init)
+    noise = jax.random.normal(jax.random.fold_in(key, 1), (2, k, particles), jnp.float32)
+    on = jnp.ones((k,), bool) if active is None else active
+    scale = jnp.where(on, jnp.asarray(obs_sigma, jnp.float32), 0.0)[:, None]
+    hh, ww = terrain.heights.shape
+    x_max = terrain.x_min + (ww - 1) * terrain.cell_km
+    y_max = terrain.y_min + (hh - 1) * terrain.cell_km
+    state0 = state0._replace(
+        x=jnp.clip(state0.x + scale * noise[0], terrain.x_min, x_max),
+        y=jnp.clip(state0.y + scale * noise[1], terrain.y_min, y_max))
     one = jax.vmap(jax.vmap(_motion.step_with_uniform, in_axes=(0, 0, None, None, None)),
                    in_axes=(0, 0, 0, None, None))
 
@@ -313,13 +408,14 @@ def occupancy_crops(row, col, origin, active, crop: int):
     return grid.reshape((k, s, crop, crop))
 
 
-def _pipeline(key, init, params, terrain, kernel, coverage, t0, radius, kind, active, *,
-              cfg: ForecastConfig, n_slices: int) -> Forecast:
+def _pipeline(key, init, params, terrain, kernel, coverage, obs_sigma, t0, radius, kind,
+              active, *, cfg: ForecastConfig, n_slices: int) -> Forecast:
     h, w = terrain.heights.shape
     crop = int(min(cfg.crop_cells, h, w))
     rows = int(min(cfg.distance_rows, crop))
-    reach = (kernel.shape[0] - 1) // 2
-    tracks = simulate(key, init, params, terrain, t0, n_slices, cfg.particles)
+    reach = (kernel.shape[-1] - 1) // 2
+    tracks = simulate(key, init, params, terrain, t0, n_slices, cfg.particles, obs_sigma,
+                      active)
     row, col, origin, fits = crop_origins(tracks, terrain, crop, reach)
     occ = occupancy_crops(row, col, origin, active, crop)  # [K, S, C, C]
     prob = diffuse(occ, kernel, normalize=cfg.normalize_kernel)
@@ -342,70 +438,186 @@ _pipeline_jit = jax.jit(_pipeline, static_argnames=("cfg", "n_slices"))
 
 
 # ---------------------------------------------------------------------------------------
+# Diffusion kernels per slice (eqs. 17-18, with the width schedule `sigma_growth`)
+# ---------------------------------------------------------------------------------------
+
+def kernel_radius(cell_km: float, max_sigma: float, truncate: float) -> int:
+    """Static kernel radius R (cells) for widths up to ``max_sigma`` km."""
+    if max_sigma == 0:
+        return 0
+    return int(math.floor(truncate * max_sigma / cell_km + 1e-9))
+
+
+def _sigma_factors(n_slices: int, dt_h: float, growth: str) -> np.ndarray:
+    """``sigma_t / sigma`` per slice: ``min(sqrt((t - t0) / 1 h), 1)`` or 1."""
+    if growth == "none":
+        return np.ones(n_slices)
+    return np.minimum(np.sqrt(np.arange(n_slices) * dt_h), 1.0)
+
+
+def _kernel_np(cell_km, mu, sigma, r, truncate, normalize) -> np.ndarray:
+    if sigma == 0:
+        g = np.zeros((2 * r + 1, 2 * r + 1))
+        g[r, r] = 1.0
+        return g.astype(np.float32)
+    reach = truncate * sigma
+    i = np.arange(-r, r + 1, dtype=np.float64)
+    l = np.hypot(i[:, None], i[None, :]) * cell_km
+    g = np.exp(-((l - mu) ** 2) / (2.0 * sigma**2)) / (math.sqrt(2.0 * math.pi) * sigma)
+    g = np.where(l <= reach + 1e-9, g, 0.0)
+    if normalize:
+        g = g / g.sum()
+    return g.astype(np.float32)
+
+
+def _kernel_jnp(cell_km, mu, sigma, r, truncate, normalize):
+    i = jnp.arange(-r, r + 1, dtype=jnp.float32)
+    sig = jnp.asarray(sigma, jnp.float32)[..., None, None]
+    l = jnp.hypot(i[:, None], i[None, :]) * cell_km  # [k, k]
+    l = jnp.broadcast_to(l, sig.shape[:-2] + l.shape)
+    pos = sig > 0
+    safe = jnp.where(pos, sig, 1.0)
+    g = jnp.exp(-((l - mu) ** 2) / (2.0 * safe**2)) / (math.sqrt(2.0 * math.pi) * safe)
+    g = jnp.where(l <= truncate * sig + 1e-6, g, 0.0)
+    g = jnp.where(pos, g, (l == 0).astype(jnp.float32))
+    if normalize:
+        g = g / jnp.sum(g, axis=(-2, -1), keepdims=True)
+    return g
+
+
+def slice_kernels(cell_km: float, mu, sigma, n_slices: int, dt_h: float, *, radius: int,
+                  truncate: float = 3.0, normalize: bool = True, growth: str = "sqrt"):
+    """The diffusion kernels of a forecast (eqs. 17–18).
+
+    Returns ``[2R+1, 2R+1]`` for ``growth="none"`` (one kernel for every slice) or
+    ``[S, 2R+1, 2R+1]`` for ``"sqrt"`` (slice s uses ``sigma · min(sqrt(s dt_h / 1 h),
+    1)``; slice 0 is the identity). Weights at ``l > truncate · sigma_t`` are 0, so a
+    larger static ``radius`` only pads with zeros. Concrete ``mu``/``sigma`` are computed
+    in float64 NumPy (as :func:`~uah_jax.threats.diffusion.diffusion_kernel`), traced ones
+    in float32 JAX.
+    """
+    fac = _sigma_factors(n_slices, dt_h, growth)
+    if not (_is_tracer(mu) or _is_tracer(sigma)):
+        mu, sigma = float(mu), float(sigma)
+        if growth == "none":
+            return jnp.asarray(_kernel_np(cell_km, mu, sigma, radius, truncate, normalize))
+        return jnp.asarray(np.stack([_kernel_np(cell_km, mu, sigma * f, radius, truncate,
+                                                normalize) for f in fac]))
+    sig = jnp.asarray(sigma, jnp.float32)
+    if growth == "none":
+        return _kernel_jnp(cell_km, mu, sig, radius, truncate, normalize)
+    return _kernel_jnp(cell_km, mu, sig * jnp.asarray(fac, jnp.float32), radius, truncate,
+                       normalize)
+
+
+# ---------------------------------------------------------------------------------------
 # Public entry point
 # ---------------------------------------------------------------------------------------
 
-def _prepare(scenario: Scenario, t0, horizon_h, states, options):
-    unknown = sorted(set(options) - {f.name for f in dataclasses.fields(ForecastConfig)})
+class _Prepared(NamedTuple):
+    cfg: ForecastConfig
+    fparams: ForecastParams
+    n_slices: int
+    init: ThreatState
+    params: StepParams
+    radius: jnp.ndarray
+    kind: jnp.ndarray
+    active: jnp.ndarray
+    kernel: jnp.ndarray
+
+
+def _split_options(options) -> tuple[ForecastConfig, ForecastParams]:
+    unknown = sorted(set(options) - set(OPTION_NAMES))
     if unknown:
-        raise ValueError(f"unknown forecast option(s) {unknown}; known: "
-                         f"{sorted(f.name for f in dataclasses.fields(ForecastConfig))}")
-    cfg = ForecastConfig(**options)
+        raise ValueError(f"unknown forecast option(s) {unknown}; accepted: {list(OPTION_NAMES)}")
+    cfg = ForecastConfig(**{k: v for k, v in options.items() if k in _CONFIG_NAMES})
+    fp = ForecastParams(**{k: v for k, v in options.items() if k in _PARAM_NAMES})
+    return cfg, fp
+
+
+def _prepare_all(scenario: Scenario, t0, horizon_h, states, options) -> _Prepared:
+    cfg, fp = _split_options(options)
     if not isinstance(scenario, Scenario):
         raise TypeError(f"`scenario` (={scenario!r}) must be a Scenario")
-    if isinstance(t0, bool) or not math.isfinite(float(t0)):
+    if not _is_tracer(t0) and (isinstance(t0, bool) or not math.isfinite(float(t0))):
         raise ValueError(f"`t0` (={t0!r}) must be a finite number (h)")
     horizon = default_horizon(scenario) if horizon_h is None else float(horizon_h)
     if not (math.isfinite(horizon) and horizon > 0):
         raise ValueError(f"`horizon_h` (={horizon_h!r}) must be a finite number > 0")
     n_slices = int(math.ceil(horizon / cfg.dt_h - 1e-9)) + 1
     k_real = len(scenario.threats)
-    k = k_real if cfg.pad_to is None else int(cfg.pad_to)
-    if k < k_real:
-        raise ValueError(f"`pad_to` (={cfg.pad_to}) must be >= the number of threats "
-                         f"({k_real})")
+    slots = threat_slots(scenario, cfg.pad_to)
+    k = slots.size
     if k == 0:
-        raise ValueError("`scenario` has no threats to forecast")
+        raise ValueError("`scenario` has no threats to forecast (give `pad_to` >= 1 for an "
+                         "empty forecast of fixed shape)")
+    _check_params(fp, min(m.max_slope_deg for m in slots.motion))
+    sigma_c = None if _is_tracer(fp.sigma) else float(fp.sigma)
+    if cfg.max_sigma is None:
+        if sigma_c is None:
+            raise ValueError("`max_sigma` (=None) must be given when `sigma` is traced "
+                             "(it sets the kernel's static size)")
+        max_sigma = sigma_c
+    else:
+        max_sigma = float(cfg.max_sigma)
+        if sigma_c is not None and sigma_c > max_sigma:
+            raise ValueError(f"`sigma` (={fp.sigma!r}) must be <= `max_sigma` (={max_sigma})")
     init = _motion.initial_states(scenario, pad_to=k)
     if states is not None:
         init = _check_states(states, k_real, k, scenario)
-    t_total = float(t0) + (n_slices - 1) * cfg.dt_h
-    speeds = np.asarray(init.speed)
-    plist = []
-    for i in range(k):
-        thr = scenario.threats[min(i, k_real - 1)] if k_real else None
-        mob = i < k_real and not (cfg.hold_stopped and speeds[i] == 0.0)
-        plist.append(_motion.step_params(
-            scenario.motion[thr.kind], thr.intention, dt=cfg.dt_h, t_total=t_total,
-            flat_deg=cfg.flat_deg, lookahead_km=cfg.lookahead_cells * scenario.cell_km,
-            slope_block=cfg.slope_block, mobile=mob))
+    t_total = t0 + (n_slices - 1) * cfg.dt_h
+    plist = [_motion.step_params(slots.motion[i], int(slots.intention[i]), dt=cfg.dt_h,
+                                 t_total=1.0, slope_block=cfg.slope_block,
+                                 speed_model=cfg.speed_model) for i in range(k)]
     params = jax.tree.map(lambda *a: jnp.stack(a), *plist)
-    radius = np.ones(k, np.float32)
-    kind = np.zeros(k, np.int32)
-    active = np.zeros(k, bool)
-    for i, thr in enumerate(scenario.threats):
-        radius[i], kind[i], active[i] = thr.radius_km, thr.code, True
-    kernel = diffusion_kernel(scenario.cell_km, cfg.mu, cfg.sigma, truncate=cfg.truncate,
-                              normalize=cfg.normalize_kernel)
-    return cfg, n_slices, init, params, jnp.asarray(radius), jnp.asarray(kind), \
-        jnp.asarray(active), jnp.asarray(kernel)
+    f32 = jnp.float32
+    if _is_tracer(fp.flat_deg):
+        flat = jnp.asarray(fp.flat_deg, f32) * f32(math.pi / 180.0)
+    else:
+        flat = jnp.asarray(math.radians(float(fp.flat_deg)), f32)
+    look = jnp.asarray(fp.lookahead_cells * scenario.cell_km, f32)
+    active = jnp.asarray(slots.active)
+    mobile = active & ~(cfg.hold_stopped & (init.speed == 0.0))
+    bk = lambda a: jnp.broadcast_to(jnp.asarray(a, f32), (k,))  # noqa: E731
+    params = params._replace(t_total=bk(t_total), flat=bk(flat), lookahead_km=bk(look),
+                             mobile=mobile)
+    r = kernel_radius(scenario.cell_km, max_sigma, cfg.truncate)
+    kernel = slice_kernels(scenario.cell_km, fp.mu, fp.sigma, n_slices, cfg.dt_h, radius=r,
+                           truncate=cfg.truncate, normalize=cfg.normalize_kernel,
+                           growth=cfg.sigma_growth)
+    return _Prepared(cfg, fp, n_slices, init, params, jnp.asarray(slots.radius),
+                     jnp.asarray(slots.kind), active, kernel)
+
+
+def _prepare(scenario: Scenario, t0, horizon_h, states, options):
+    """``(cfg, n_slices, init, params, radius, kind, active, kernel)`` of a forecast
+    (for stage benchmarks; ``kernel`` is the last slice's ``[k, k]`` kernel)."""
+    p = _prepare_all(scenario, t0, horizon_h, states, options)
+    kernel = p.kernel if p.kernel.ndim == 2 else p.kernel[-1]
+    return p.cfg, p.n_slices, p.init, p.params, p.radius, p.kind, p.active, kernel
 
 
 def _check_states(states, k_real: int, k: int, scenario: Scenario) -> ThreatState:
     if not isinstance(states, ThreatState):
         raise TypeError(f"`states` (={type(states).__name__}) must be a ThreatState "
                         "(see uah_jax.threats.initial_states)")
-    arrs = [np.asarray(a) for a in states]
-    n = arrs[0].shape
-    if any(a.shape != n for a in arrs) or len(n) != 1 or n[0] not in (k_real, k):
+    n = tuple(np.shape(states.x))
+    if any(tuple(np.shape(a)) != n for a in states) or len(n) != 1 or n[0] not in (k_real, k):
         raise ValueError(f"`states` fields must all have shape ({k_real},) (one per threat) "
-                         f"or ({k},) (padded), got {[a.shape for a in arrs]}")
-    x, y, h, v = arrs
+                         f"or ({k},) (padded), got {[np.shape(a) for a in states]}")
+    x0, x1, y0, y1 = scenario.bounds[:4]
+    if any(_is_tracer(a) for a in states):
+        if n[0] != k:
+            raise ValueError(f"traced `states` must be padded to ({k},)")
+        return ThreatState(jnp.asarray(states.x, jnp.float32),
+                           jnp.asarray(states.y, jnp.float32),
+                           jnp.mod(jnp.asarray(states.heading, jnp.int32), 8),
+                           jnp.asarray(states.speed, jnp.float32))
+    x, y, h, v = (np.asarray(a) for a in states)
     if not (np.all(np.isfinite(x)) and np.all(np.isfinite(y)) and np.all(np.isfinite(v))):
         raise ValueError("`states` must be finite")
     if np.any(v < 0):
         raise ValueError(f"`states.speed` (={v.tolist()}) must be >= 0")
-    x0, x1, y0, y1 = scenario.bounds[:4]
     if np.any((x < x0) | (x > x1) | (y < y0) | (y > y1)):
         raise ValueError(f"`states` positions (x={x.tolist()}, y={y.tolist()}) must lie "
                          "inside the map")
@@ -418,20 +630,26 @@ def _check_states(states, k_real: int, k: int, scenario: Scenario) -> ThreatStat
 
 def forecast(key, scenario: Scenario, t0: float = 0.0, horizon_h: float | None = None, *,
              states: ThreatState | None = None, **options) -> Forecast:
-    """Monte Carlo forecast of the scenario's ground threats (sec. 3.2; SPEC §4).
+    """Monte Carlo forecast of the scenario's ground threats (sec. 3.2; ``docs/model.md``).
 
     Args:
         key: a typed PRNG key (``jax.random.key``).
         scenario: the :class:`~uah_jax.Scenario` (terrain, threats, Table 3 parameters).
-        t0: time (h) of the observed states (slice 0).
+        t0: time (h) of the observed states (slice 0); reaches the program as data.
         horizon_h: forecast length, h; default :func:`default_horizon` (1.5 × the
-            straight S→T flight time).
+            straight S→T flight time). With ``dt_h`` it sets the number of slices
+            ``S = ceil(horizon_h / dt_h) + 1`` (a shape).
         states: observed current states (a :class:`~uah_jax.threats.motion.ThreatState`
             with ``[K]`` arrays, e.g. from the replanning driver); default the
             scenario's initial threats. Types, intentions and radii come from the
-            scenario.
-        **options: any :class:`ForecastConfig` field (``particles=512``,
-            ``dt_h=1/30``, ``sigma=2.0``, ``coverage=0.95``, ...).
+            scenario. They reach the program as data.
+        **options: any :class:`ForecastConfig` field (shapes and structure:
+            ``particles=512``, ``dt_h=1/30``, ``crop_cells=48``, ``pad_to``,
+            ``sigma_growth="sqrt"``, ``speed_model="recover"``, ``max_sigma``, ...) or
+            :class:`ForecastParams` field (traced numbers: ``coverage=0.95``,
+            ``sigma=2.0``, ``mu=0.0``, ``flat_deg=0.5``, ``lookahead_cells=1.0``,
+            ``obs_sigma_km=0.0``). Changing only the latter (and ``t0``, ``states``)
+            reuses the compiled program; to sweep ``sigma``, fix ``max_sigma``.
 
     Returns:
         A :class:`Forecast`; ``forecast.field()`` is the cost's threat field.
@@ -441,22 +659,26 @@ def forecast(key, scenario: Scenario, t0: float = 0.0, horizon_h: float | None =
             ``states`` of the wrong shape or outside the map.
 
     Examples:
-        >>> import jax, uah_jax
+        >>> import jax, jax.numpy as jnp, uah_jax
         >>> sc = uah_jax.scenarios.map1()
-        >>> fc = uah_jax.threats.forecast(jax.random.key(0), sc, particles=64)
+        >>> fc = uah_jax.forecast(jax.random.key(0), sc, particles=64)
         >>> problem = uah_jax.make_problem(sc, field=fc.field())
+        >>> taus = jax.vmap(lambda c: uah_jax.forecast(
+        ...     jax.random.key(0), sc, coverage=c, particles=64).tau)(jnp.array([0.8, 0.9]))
     """
-    cfg, n_slices, init, params, radius, kind, active, kernel = _prepare(
-        scenario, t0, horizon_h, states, options)
+    p = _prepare_all(scenario, t0, horizon_h, states, options)
+    cfg = p.cfg
     terrain = scenario.terrain_model()
     h, w = terrain.heights.shape
-    if kernel.shape[0] > min(cfg.crop_cells, h, w):
+    if p.kernel.shape[-1] > min(cfg.crop_cells, h, w):
         raise ValueError(f"`crop_cells` (={cfg.crop_cells}) must be >= the diffusion kernel's "
-                         f"size ({kernel.shape[0]} cells for sigma={cfg.sigma} km)")
-    fc = _pipeline_jit(key, init, params, terrain, kernel, jnp.float32(cfg.coverage),
-                       jnp.float32(t0), radius, kind, active, cfg=_static(cfg),
-                       n_slices=n_slices)
-    if cfg.check:
+                         f"size ({p.kernel.shape[-1]} cells for sigma up to "
+                         f"{cfg.max_sigma if cfg.max_sigma is not None else p.fparams.sigma} km)")
+    f32 = lambda v: v if _is_tracer(v) else jnp.float32(v)  # noqa: E731
+    fc = _pipeline_jit(key, p.init, p.params, terrain, p.kernel, f32(p.fparams.coverage),
+                       f32(p.fparams.obs_sigma_km), f32(t0), p.radius, p.kind, p.active,
+                       cfg=_static(cfg), n_slices=p.n_slices)
+    if cfg.check and not any(_is_tracer(leaf) for leaf in jax.tree.leaves(fc)):
         ok_fit, ok_exact = (bool(v) for v in jax.device_get(
             (jnp.all(fc.fits | ~fc.active[:, None]), jnp.all(fc.exact))))
         if not ok_fit:
@@ -470,9 +692,10 @@ def forecast(key, scenario: Scenario, t0: float = 0.0, horizon_h: float | None =
 
 
 def _static(cfg: ForecastConfig) -> ForecastConfig:
-    """The config with every field that reaches the program as data reset to its default,
-    so changing e.g. ``coverage`` or ``sigma`` (same kernel size) does not recompile."""
+    """The config with every field that reaches the program as data (or only as an array
+    shape) reset to its default, so e.g. ``dt_h`` or ``slope_block`` do not recompile by
+    themselves."""
     base = ForecastConfig()
-    dyn = ("dt_h", "mu", "sigma", "truncate", "coverage", "slope_block", "flat_deg",
-           "lookahead_cells", "hold_stopped", "pad_to", "check")
+    dyn = ("dt_h", "truncate", "max_sigma", "sigma_growth", "speed_model", "slope_block",
+           "hold_stopped", "pad_to", "check")
     return dataclasses.replace(cfg, **{f: getattr(base, f) for f in dyn})

@@ -1,4 +1,4 @@
-"""Probabilistic diffusion of occupancy grids (paper sec. 3.2.3, eqs. 17–18; SPEC §4).
+"""Probabilistic diffusion of occupancy grids (paper sec. 3.2.3, eqs. 17–18).
 
 Each particle's probability is spread over the neighbouring cells with the kernel
 
@@ -70,7 +70,9 @@ def diffusion_kernel(cell_km: float, mu: float = 0.0, sigma: float = 2.0, *,
 
 
 def diffuse(grids, kernel, *, normalize: bool = True):
-    """Convolves every ``[h, w]`` grid of ``grids [..., h, w]`` with ``kernel [k, k]``.
+    """Convolves every ``[h, w]`` grid of ``grids [..., h, w]`` with ``kernel [k, k]``
+    (or, per grid, with ``kernel [..., k, k]`` whose leading axes match the trailing batch
+    axes of ``grids``, e.g. one kernel per time slice).
 
     Zero padding at the edge ("same" output size), computed as a sum of shifted, weighted
     copies (one fused loop; XLA's CPU convolution is far slower for these tiny kernels).
@@ -82,19 +84,25 @@ def diffuse(grids, kernel, *, normalize: bool = True):
     """
     grids = jnp.asarray(grids, jnp.float32)
     kernel = jnp.asarray(kernel, jnp.float32)
-    kh, kw = kernel.shape
+    kh, kw = kernel.shape[-2:]
     if kh % 2 == 0 or kw % 2 == 0:
         raise ValueError(f"`kernel` must have odd sizes, got {kernel.shape}")
+    lead = kernel.shape[:-2]
+    nb = grids.ndim - 2
+    if len(lead) > nb or grids.shape[nb - len(lead):nb] != lead:
+        raise ValueError(f"`kernel` leading axes {lead} must match the trailing batch axes "
+                         f"of `grids` {grids.shape[:nb]}")
     rh, rw = kh // 2, kw // 2
     h, w = grids.shape[-2:]
-    nb = grids.ndim - 2
     xp = jnp.pad(grids, [(0, 0)] * nb + [(rh, rh), (rw, rw)])
+    wshape = (1,) * (nb - len(lead)) + lead + (1, 1)
     out = None
     for a in range(kh):
         for b in range(kw):
             # out[i, j] += k[a, b] * x[i - (a - rh), j - (b - rw)]
             oi, oj = 2 * rh - a, 2 * rw - b
-            piece = kernel[a, b] * xp[..., oi:oi + h, oj:oj + w]
+            wt = kernel[a, b] if not lead else kernel[..., a, b].reshape(wshape)
+            piece = wt * xp[..., oi:oi + h, oj:oj + w]
             out = piece if out is None else out + piece
     if normalize:
         m_in = jnp.sum(grids, axis=(-2, -1), keepdims=True)

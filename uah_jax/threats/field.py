@@ -1,4 +1,4 @@
-"""Threat fields: what the path cost needs to know about the ground threats (SPEC §5.2, §5.6).
+"""Threat fields: what the path cost needs to know about the ground threats (``docs/model.md``).
 
 For each threat k the cost needs, at a point (x, y) km and time t h:
 
@@ -26,6 +26,8 @@ from typing import NamedTuple, Protocol
 
 import jax.numpy as jnp
 import numpy as np
+
+from uah_jax.threats.slots import threat_slots
 
 __all__ = ["ThreatField", "StaticField", "static_field"]
 
@@ -74,26 +76,14 @@ def static_field(scenario, pad_to: int | None = None) -> StaticField:
         scenario: a :class:`~uah_jax.Scenario`.
         pad_to: pad the threat axis to this many slots (inactive), so scenarios with
             different threat counts share one compiled cost; default: no padding.
+            Padded slots are inactive (see :mod:`uah_jax.threats.slots`).
 
     Raises:
         ValueError: if ``pad_to`` is smaller than the number of threats.
     """
-    threats = scenario.threats
-    k = len(threats)
-    size = k if pad_to is None else int(pad_to)
-    if size < k:
-        raise ValueError(f"`pad_to` (={pad_to}) must be >= the number of threats ({k})")
+    slots = threat_slots(scenario, pad_to)
     terrain = scenario.terrain_model()
-    xy = np.zeros((size, 2), np.float32)
-    radius = np.ones(size, np.float32)
-    kind = np.zeros(size, np.int32)
-    active = np.zeros(size, bool)
-    for i, t in enumerate(threats):
-        xy[i] = (t.x, t.y)
-        radius[i] = t.radius_km
-        kind[i] = t.code
-        active[i] = True
-    xy_j = jnp.asarray(xy)
+    xy_j = jnp.asarray(np.stack([slots.x, slots.y], axis=-1))
     height = terrain.height(xy_j[:, 0], xy_j[:, 1])
-    return StaticField(xy_j, height.astype(jnp.float32), jnp.asarray(radius), jnp.asarray(kind),
-                       jnp.asarray(active))
+    return StaticField(xy_j, height.astype(jnp.float32), jnp.asarray(slots.radius),
+                       jnp.asarray(slots.kind), jnp.asarray(slots.active))

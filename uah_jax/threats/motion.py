@@ -1,4 +1,4 @@
-"""One step of the stochastic ground-threat motion model (paper sec. 3.2.1–3.2.2; SPEC §3).
+"""One step of the stochastic ground-threat motion model (paper sec. 3.2.1–3.2.2).
 
 A threat's state is its position (x, y) km, its compass heading index h in 0..7
 (multiples of 45°, counter-clockwise from +x) and its speed v km/h. One step of length
@@ -34,16 +34,25 @@ A threat's state is its position (x, y) km, its compass heading index h in 0..7
    ``y += v sin(h' pi/4) dt`` with the *previous* speed v (eq. 16's ``v_t``) and the new
    heading h'; z is the terrain height. A step that would leave the map is replaced by
    staying in place and turning 180° (h' + 4).
-7. **Speed** (eqs. 13–16): a turn of k·45° sets ``v' = v (1 - |k| pi/4 / pi)`` (the
-   paper's "reduced according to the turning angle", SPEC §3); a straight step with
-   ``v < v_mean`` accelerates, ``v' = v + Gamma (v_mean - v)`` (eq. 14) with
-   ``Gamma = Xi_i Xi_t`` (eq. 15), ``Xi_i = min(t_next / T, 1) (1 - Pi_i)`` and
-   ``Xi_t = (pi - atan(dh_km / (v dt))) / pi`` (eq. 16) using the previous speed v
-   (eq. 16 is circular as printed) and the height change of the step actually taken;
-   otherwise ``v' = v`` (eq. 13). Speed is clipped to ``[0, 2 v_mean]``. Here
-   ``t_next = t + dt`` is the time at the end of the step (the paper's "current update
-   step" t counts from 1) and T is ``params.t_total`` (the paper's "total simulation
-   steps"; t/T is the same ratio in hours). A threat that turns back at the map edge
+7. **Speed** (eqs. 13–16), switch ``speed_model``. A turn of k·45° first sets
+   ``v1 = v (1 - |k| pi/4 / pi)`` (the paper's "reduced according to the turning
+   angle"); a straight step keeps ``v1 = v`` (eq. 13). Eq. 14 accelerates a threat
+   slower than v_mean, ``v' = v1 + Gamma (v_mean - v1)`` with ``Gamma = Xi_i Xi_t``
+   (eq. 15) and ``Xi_t = (pi - atan(dh_km / (v dt))) / pi`` (eq. 16) using the previous
+   speed v (eq. 16 is circular as printed) and the height change of the step taken.
+
+   * ``"recover"`` (default): the acceleration acts on *every* step, after the turn
+     slow-down ("at the end of a turning manoeuvre ... the ground threat will perform
+     an acceleration manoeuvre"), with ``Xi_i = 1 - Pi_i`` (no time ramp). The mean
+     speed then stays near 0.6–0.85 v_mean.
+   * ``"paper"``: the literal reading: acceleration only on straight steps, with
+     ``Xi_i = min(t_next / T, 1) (1 - Pi_i)``. Here ``t_next = t + dt`` is the time at
+     the end of the step (the paper's "current update step" t counts from 1) and T is
+     ``params.t_total`` (the paper's "total simulation steps"; t/T is the same ratio in
+     hours). Threats turn on 55–84 % of steps with Table 3's values, so their speed
+     collapses to a few km/h within ~10 steps while t/T is near 0.
+
+   Speed is clipped to ``[0, 2 v_mean]``. A threat that turns back at the map edge
    keeps the speed of its chosen candidate.
 
 Everything is a pure function of ``(key, state, params, terrain, t)``: one step jits, a
@@ -62,14 +71,17 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from uah_jax.scenario import MotionParams, Scenario, Threat
+from uah_jax.scenario import MotionParams, Scenario
 from uah_jax.terrain import Terrain
+from uah_jax.threats.slots import threat_slots
 
 __all__ = [
     "ThreatState", "StepParams", "StepInfo", "step", "step_with_uniform", "step_params",
-    "initial_states", "TURNS",
+    "initial_states", "TURNS", "SPEED_MODELS",
 ]
 
+#: The speed update readings of eqs. 13-16 (see the module docstring).
+SPEED_MODELS = ("recover", "paper")
 #: The candidate turns k (in units of 45°), in the roulette order of eq. 12.
 TURNS = (-2, -1, 0, 1, 2)
 _TURNS = np.asarray(TURNS, np.int32)
@@ -112,6 +124,7 @@ class StepParams(NamedTuple):
         lookahead_km: minimal look-ahead length for the slopes, km.
         slope_block: bool; block candidates steeper than ``max_slope`` (extension).
         mobile: bool; ``False`` holds the threat where it is (a static threat).
+        recover: bool; ``True`` for ``speed_model="recover"`` (see module docstring).
     """
 
     pi_i: jnp.ndarray
@@ -127,6 +140,7 @@ class StepParams(NamedTuple):
     lookahead_km: jnp.ndarray
     slope_block: jnp.ndarray
     mobile: jnp.ndarray
+    recover: jnp.ndarray
 
 
 class StepInfo(NamedTuple):
@@ -150,7 +164,7 @@ class StepInfo(NamedTuple):
 
 def step_params(motion: MotionParams, intention: int, *, dt: float, t_total: float,
                 flat_deg: float = 0.5, lookahead_km: float = 0.0, slope_block: bool = True,
-                mobile: bool = True) -> StepParams:
+                mobile: bool = True, speed_model: str = "recover") -> StepParams:
     """:class:`StepParams` of one threat from its type's Table 3 row.
 
     Args:
@@ -165,11 +179,17 @@ def step_params(motion: MotionParams, intention: int, *, dt: float, t_total: flo
             sees the terrain at the grid's resolution).
         slope_block: block candidates steeper than the type's max slope (extension).
         mobile: ``False`` makes :func:`step` the identity (a static threat).
+        speed_model: ``"recover"`` (default: a threat below its mean speed accelerates
+            on every step, eq. 14 with ``Xi_i = 1 - Pi_i``) or ``"paper"`` (only on
+            straight steps, with eq. 16's ramp ``Xi_i = t (1 - Pi_i) / T``); see the
+            module docstring.
 
     Raises:
-        ValueError: for a bad ``intention``, ``dt``, ``t_total``, ``flat_deg`` or
-            ``lookahead_km``.
+        ValueError: for a bad ``intention``, ``dt``, ``t_total``, ``flat_deg``,
+            ``lookahead_km`` or ``speed_model``.
     """
+    if speed_model not in SPEED_MODELS:
+        raise ValueError(f"`speed_model` (={speed_model!r}) must be one of {SPEED_MODELS}")
     if intention not in (1, 2) or isinstance(intention, bool):
         raise ValueError(f"`intention` (={intention!r}) must be 1 or 2")
     for name, v, lo in (("dt", dt, 0.0), ("t_total", t_total, 0.0)):
@@ -187,7 +207,8 @@ def step_params(motion: MotionParams, intention: int, *, dt: float, t_total: flo
         tau2=f(motion.tau2), zeta=f(motion.zeta), max_slope=f(math.radians(motion.max_slope_deg)),
         mean_speed=f(motion.mean_speed_kmh), dt=f(dt), t_total=f(t_total),
         flat=f(math.radians(flat_deg)), lookahead_km=f(lookahead_km),
-        slope_block=jnp.asarray(bool(slope_block)), mobile=jnp.asarray(bool(mobile)))
+        slope_block=jnp.asarray(bool(slope_block)), mobile=jnp.asarray(bool(mobile)),
+        recover=jnp.asarray(speed_model == "recover"))
 
 
 def initial_states(scenario: Scenario, pad_to: int | None = None) -> ThreatState:
@@ -199,24 +220,9 @@ def initial_states(scenario: Scenario, pad_to: int | None = None) -> ThreatState
     Raises:
         ValueError: if ``pad_to`` is smaller than the number of threats.
     """
-    threats = scenario.threats
-    size = len(threats) if pad_to is None else int(pad_to)
-    if size < len(threats):
-        raise ValueError(f"`pad_to` (={pad_to}) must be >= the number of threats "
-                         f"({len(threats)})")
-    x = np.full(size, scenario.bounds[0], np.float32)
-    y = np.full(size, scenario.bounds[2], np.float32)
-    h = np.zeros(size, np.int32)
-    v = np.zeros(size, np.float32)
-    for i, t in enumerate(threats):
-        x[i], y[i] = t.x, t.y
-        h[i] = int(round(t.heading_deg / 45.0)) % 8
-        v[i] = _initial_speed(scenario, t)
-    return ThreatState(jnp.asarray(x), jnp.asarray(y), jnp.asarray(h), jnp.asarray(v))
-
-
-def _initial_speed(scenario: Scenario, t: Threat) -> float:
-    return scenario.motion[t.kind].mean_speed_kmh if t.speed_kmh is None else t.speed_kmh
+    slots = threat_slots(scenario, pad_to)
+    return ThreatState(jnp.asarray(slots.x), jnp.asarray(slots.y), jnp.asarray(slots.heading),
+                       jnp.asarray(slots.speed))
 
 
 def _terrain_factor(abs0, sum_abs, params: StepParams):
@@ -277,8 +283,14 @@ def step_with_uniform(u, state: ThreatState, params: StepParams, terrain: Terrai
     xi_i = frac_t * (1.0 - params.pi_i)
     accel = v + xi_i * xi_t * (params.mean_speed - v)
     straight = turn == 0
-    v_new = jnp.where(straight, jnp.where(v < params.mean_speed, accel, v),
-                      v * (1.0 - jnp.abs(turn).astype(f32) / 4.0))
+    slowed = v * (1.0 - jnp.abs(turn).astype(f32) / 4.0)
+    v_paper = jnp.where(straight, jnp.where(v < params.mean_speed, accel, v), slowed)
+    # "recover": after the turn slow-down (none on a straight step), accelerate by eq. 14
+    # with Gamma = (1 - Pi_i) Xi_t on every step.
+    v1 = jnp.where(straight, v, slowed)
+    v_rec = jnp.where(v1 < params.mean_speed,
+                      v1 + (1.0 - params.pi_i) * xi_t * (params.mean_speed - v1), v1)
+    v_new = jnp.where(params.recover, v_rec, v_paper)
     v_new = jnp.where(stuck, v, jnp.clip(v_new, 0.0, 2.0 * params.mean_speed))
     new = ThreatState(nx, ny, h_new.astype(jnp.int32), v_new.astype(f32))
     mob = params.mobile
@@ -289,7 +301,7 @@ def step_with_uniform(u, state: ThreatState, params: StepParams, terrain: Terrai
 
 
 def step(key, state: ThreatState, params: StepParams, terrain: Terrain, t):
-    """One motion step of one threat (SPEC §3; see the module docstring for every rule).
+    """One motion step of one threat (see the module docstring for every rule).
 
     Args:
         key: a typed PRNG key (``jax.random.key``); one uniform is drawn (eq. 12).
@@ -310,7 +322,7 @@ def step(key, state: ThreatState, params: StepParams, terrain: Terrain, t):
         >>> prm = motion.step_params(sc.motion["radar"], 1, dt=1 / 30, t_total=2.0)
         >>> s1, info = motion.step(jax.random.key(0), s0, prm, sc.terrain_model(), 0.0)
 
-    References: eqs. 2–16 of the paper; SPEC §3.
+    References: eqs. 2–16 of the paper; `docs/model.md`.
     """
     u = jax.random.uniform(key, (), jnp.float32)
     return step_with_uniform(u, state, params, terrain, t)
