@@ -24,6 +24,8 @@ from typing import NamedTuple
 import jax.numpy as jnp
 import numpy as np
 
+from uah_jax.threats.grid_field import FAR_KM
+
 __all__ = ["DiscField", "disc_field"]
 
 
@@ -91,7 +93,7 @@ def disc_field(forecast, degree: int = 4) -> DiscField:
     kk, ss = np.meshgrid(np.arange(k, dtype=np.int32), np.arange(s, dtype=np.int32),
                          indexing="ij")
     hz = np.asarray(forecast.table[hi, hj, ss, kk, 1], np.float64)  # read on the device
-    far = 1e4
+    far = FAR_KM
     empty = n == 0
     cx, cy, r = np.where(empty, far, cx), np.where(empty, far, cy), np.where(empty, 0.0, r)
     deg = int(min(degree, s - 1))
