@@ -307,3 +307,55 @@ def test_padding_threats_changes_nothing_and_new_data_does_not_recompile(presets
     np.testing.assert_allclose(np.asarray(jax.jit(f)(padded, E)), np.asarray(base), rtol=1e-6)
     with pytest.raises(ValueError, match=r"`pad_to` \(=2\) must be >= the number of threats"):
         uah_jax.static_field(s, pad_to=2)
+
+
+# -- behaviours pinned by mutation testing ---------------------------------------------
+
+
+def test_missile_d_o_is_three_dimensional():
+    """Catches eq. 26's d_o computed from the horizontal distance only (no height gap)."""
+    # R = 1 km, waypoint 0.8 km from the threat horizontally and 800 m above the flat
+    # (0 m) ground: d_o^2 = 0.8^2 + 0.8^2, comparable to d_b^2, so the height gap matters.
+    s = _flat((0.0, 50.0, 100.0), (100.0, 50.0, 100.0),
+              threats=(Threat("missile", 50.0, 50.8, radius_km=1.0),))
+    p = uah_jax.make_problem(s, n_waypoints=1, segment_samples=0)
+    E = np.array([50.0, 800.0], np.float32)
+    do4 = (0.8**2 + 0.8**2) ** 2
+    expected = 1000.0 + 1000.0 * 1.0 / (do4 + 1.0)  # 1379.0; horizontal d_o would give 1709.4
+    got = float(_jit_terms(p, jnp.asarray(E)).f2)
+    assert got == pytest.approx(expected, rel=1e-5)
+    assert got == pytest.approx(ref_terms(s, E, 1, 0)["f2"], rel=1e-5)
+
+
+@pytest.mark.parametrize("start_y,target_y,violated", [
+    # Incoming (1, 1) km: L_in = sqrt(2) km -> phi_max 52.7 deg > the 45 deg turn (ok);
+    # the outgoing (1, 0) km segment would allow only 37.3 deg.
+    (49.0, 50.0, False),
+    # Incoming (1, 0) km: phi_max 37.3 deg < 45 deg (violated); outgoing would allow 52.7.
+    (50.0, 51.0, True),
+])
+def test_yaw_limit_uses_the_incoming_segment_length(start_y, target_y, violated):
+    """Catches eq. 32's phi_max computed from the outgoing instead of the incoming segment."""
+    s = _flat((49.0, start_y, 100.0), (51.0, target_y, 100.0), speed_kmh=625.0,
+              max_turn_deg=None)
+    p = uah_jax.make_problem(s, n_waypoints=1, segment_samples=0)
+    coef = 9.81 * 2.0 / (625.0 / 3.6) ** 2 * 1000.0  # rad per km of incoming length
+    assert coef * 1.0 < math.radians(45.0) < coef * math.sqrt(2.0)
+    E = np.array([50.0, 100.0], np.float32)
+    g1 = float(_jit_terms(p, jnp.asarray(E)).g1)
+    assert g1 == (1e4 if violated else 0.0)
+    assert g1 == ref_terms(s, E, 1, 0)["g1"]
+
+
+def test_path_objective_adapters_match_the_numpy_reference(presets):
+    """Catches an adapter (objective(x, data) order) that drifts from eq. 19 as written."""
+    s = presets["map1"]
+    p = uah_jax.make_problem(s, n_waypoints=6)
+    E = _random_E(np.random.default_rng(11), p, 3).astype(np.float32)
+    E[1, 6:] = 150.0  # low: collision and altitude branches
+    for e in E:
+        ref = ref_total(s, ref_terms(s, e, 6, 4))
+        got = float(jax.jit(uah_jax.path_objective)(jnp.asarray(e), p))
+        assert got == pytest.approx(ref, rel=2e-4)
+        smooth = float(jax.jit(uah_jax.smooth_path_objective)(jnp.asarray(e), p, 1e-6))
+        assert smooth == pytest.approx(ref, rel=2e-4)

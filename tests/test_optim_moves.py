@@ -208,3 +208,140 @@ def test_bits_uniform_and_ints(key):
     assert 3 not in set(o) and set(np.unique(o)) == {0, 1, 2, 4, 5, 6}
     with pytest.raises(RuntimeError):
         colony.Bits(key, 3).uniform((4,), jnp.float32)
+
+
+# -- behaviours pinned by mutation testing ---------------------------------------------
+
+
+def test_abc_moves_with_two_sources_change_exactly_one_coordinate():
+    """Catches eq. 40's neighbour k drawn with k = i allowed (a no-op move)."""
+    # SN = 2: the only neighbour of each source is the other one. Every coordinate of
+    # the two sources differs, so every move changes exactly one coordinate (phi != 0).
+    x = jnp.asarray([[1.0, 2.0, 3.0, 4.0], [-1.0, 5.0, 0.5, 7.0]], jnp.float32)
+    src = jnp.arange(2, dtype=jnp.int32)
+    for seed in range(64):
+        bits = colony.Bits(jax.random.key(seed), 3 * 2)
+        v = np.asarray(abc._move_batch(bits, x, src))
+        assert np.all(np.sum(v != np.asarray(x), axis=1) == 1), seed
+
+
+def test_abc_batch_move_is_eq40_with_a_neighbour_other_than_itself(key):
+    """Catches the batch move drawing k without excluding i, or using other draws."""
+    sn, d = 6, 5
+    x = jax.random.normal(key, (sn, d))
+    src = jnp.asarray([0, 1, 2, 3, 4, 5, 0, 0, 5, 5], jnp.int32)
+    for seed in range(16):
+        kb = jax.random.key(100 + seed)
+        v = np.asarray(abc._move_batch(colony.Bits(kb, 3 * src.size), x, src))
+        b = colony.Bits(kb, 3 * src.size)  # the same draws, in the documented order
+        k = b.other(src, sn)
+        j = b.randint(src.shape, d)
+        phi = b.uniform(src.shape, x.dtype, -1.0, 1.0)
+        assert np.all(np.asarray(k) != np.asarray(src))
+        xn = np.asarray(x)
+        expect = xn[np.asarray(src)].copy()
+        for n_, (i, kk, jj) in enumerate(zip(np.asarray(src), np.asarray(k), np.asarray(j))):
+            expect[n_, jj] = xn[i, jj] + float(phi[n_]) * (xn[i, jj] - xn[kk, jj])
+        np.testing.assert_allclose(v, expect, rtol=1e-6, atol=1e-6)
+
+
+def _flat_objective(x):
+    return jnp.sum(x) * 0.0  # no move ever improves: every trial counter grows
+
+
+def _colony(sn, d, trials, seed=0):
+    x = jax.random.uniform(jax.random.key(seed), (sn, d), minval=-1.0, maxval=1.0)
+    return colony.ColonyState(x=x, f=jnp.zeros((sn,)), trials=jnp.asarray(trials, jnp.int32),
+                              best_x=x[0], best_f=jnp.zeros(()),
+                              n_evals=jnp.asarray(sn, jnp.int32))
+
+
+_LO, _HI = -jnp.ones(3), jnp.ones(3)
+
+
+def _abc_step(state, key, limit):
+    return abc.step(state, key, jnp.int32(0), objective=_flat_objective, lower=_LO, upper=_HI,
+                    data=None, config=abc.ABCConfig(colony_size=state.x.shape[0], max_iter=5),
+                    params=abc.ABCParams(jnp.int32(limit)))
+
+
+def _cts_step(state, key, limit, t=0):
+    cfg = cts_abc.CTSConfig(colony_size=state.x.shape[0], max_iter=5, m=2)
+    return cts_abc.step(state, key, jnp.int32(t), objective=_flat_objective, lower=_LO,
+                        upper=_HI, data=None, config=cfg,
+                        params=cts_abc.CTSParams(jnp.int32(limit), 0.7, 0.4).checked())
+
+
+def test_abc_scout_fires_at_trials_equal_to_limit_and_not_below(key):
+    """Catches eq. 45's scout test written trials > limit (or >= limit - 1)."""
+    s0 = _colony(6, 3, [7, 3, 7, 0, 5, 1])
+    # The trial counts the scout sees: the same step with a limit nothing reaches.
+    seen, n = _abc_step(s0, key, 10_000)
+    seen = np.asarray(seen.trials)
+    assert int(n) == 0
+    top = int(seen.max())
+    out, n = _abc_step(s0, key, top)  # the most-tried source sits exactly at the limit
+    assert int(n) == 1
+    s = int(np.argmax(seen))
+    trials = np.asarray(out.trials)
+    assert trials[s] == 0 and np.all(np.delete(trials, s) == np.delete(seen, s))
+    assert not np.array_equal(np.asarray(out.x[s]), np.asarray(s0.x[s]))
+    assert int(out.n_evals) == int(s0.n_evals) + 2 * 6 + 1
+    out, n = _abc_step(s0, key, top + 1)  # one below the limit: no scout
+    assert int(n) == 0 and np.array_equal(np.asarray(out.trials), seen)
+
+
+def test_cts_every_source_at_the_limit_scouts(key):
+    """Catches the CTS-ABC scout test written trials > limit, or firing only one scout."""
+    s0 = _colony(6, 3, [7, 3, 7, 0, 5, 1])
+    seen, n = _cts_step(s0, key, 10_000)
+    seen = np.asarray(seen.trials)
+    assert int(n) == 0
+    limit = int(np.sort(seen)[-3])  # at least three sources at or above it, one exactly
+    out, n = _cts_step(s0, key, limit)
+    fired = seen >= limit
+    assert int(n) == int(fired.sum()) >= 3
+    np.testing.assert_array_equal(np.asarray(out.trials), np.where(fired, 0, seen))
+    assert int(out.n_evals) == int(s0.n_evals) + 2 * 6 + int(fired.sum())
+
+
+@pytest.mark.parametrize("t,omega", [(0, 0.0), (3, 0.3), (9, 0.9)])
+def test_cts_omega_is_t_over_T(t, omega):
+    """Catches eq. 42's omega off the t/T schedule (e.g. (t + 1)/T, or t frozen)."""
+    # All sources at one point xc: the paper's moves (eqs. 41, 43) are then exact,
+    # draw-free: member (1 - omega) xc, leader (source 0, the first best) omega xc.
+    # The sphere accepts both; a budget of SN stops after the employed phase.
+    sn = 5
+    xc = jnp.asarray([1.0, 2.0, 3.0])
+    x = jnp.broadcast_to(xc, (sn, 3))
+    f = jnp.full((sn,), 14.0)
+    s0 = colony.ColonyState(x=x, f=f, trials=jnp.zeros(sn, jnp.int32), best_x=xc,
+                            best_f=f[0], n_evals=jnp.asarray(sn, jnp.int32))
+    cfg = cts_abc.CTSConfig(colony_size=sn, max_iter=10, m=2, variant="paper")
+    out, _ = cts_abc.step(s0, jax.random.key(0), jnp.int32(t),
+                          objective=lambda v: jnp.sum(v * v), lower=-10 * jnp.ones(3),
+                          upper=10 * jnp.ones(3), data=None, config=cfg,
+                          params=cts_abc.CTSParams(100, 0.7, 0.4).checked(),
+                          budget=jnp.int32(2 * sn))
+    got = np.asarray(out.x)
+    np.testing.assert_allclose(got[0], omega * np.asarray(xc), rtol=1e-6, atol=1e-7)
+    member = (1 - omega) * np.asarray(xc) if omega > 0 else np.asarray(xc)
+    np.testing.assert_allclose(got[1:], np.broadcast_to(member, (sn - 1, 3)), rtol=1e-6)
+
+
+def test_roulette_skips_a_zero_fitness_source_at_u_zero():
+    """Catches eq. 44's roulette searching the cdf from the wrong side (picks fit = 0)."""
+    idx = np.asarray(colony.roulette(jnp.asarray([0.0, 0.5, 0.999]),
+                                     jnp.asarray([0.0, 1.0, 0.0, 1.0])))
+    np.testing.assert_array_equal(idx, [1, 3, 3])
+
+
+def test_greedy_keeps_the_source_on_a_tie():
+    """Catches greedy selection written <= (a tie would reset the trial counter)."""
+    s = _state([5.0, 5.0])
+    out = colony.greedy(s, -jnp.ones((2, 2)), jnp.asarray([5.0, 4.0]), jnp.ones(2, bool))
+    np.testing.assert_array_equal(np.asarray(out.trials), [3, 0])
+    np.testing.assert_array_equal(np.asarray(out.x[0]), np.asarray(s.x[0]))
+    out = colony.greedy_many(s, jnp.asarray([0, 0]), -jnp.ones((2, 2)), jnp.asarray([5.0, 5.0]),
+                             jnp.ones(2, bool))
+    np.testing.assert_array_equal(np.asarray(out.trials), [4, 2])
