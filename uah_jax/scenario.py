@@ -23,10 +23,12 @@ from typing import Any
 import numpy as np
 
 from uah_jax import terrain as _terrain
+from uah_jax.geo.georef import Geo
+from uah_jax.geo.rings import check_multipolygon
 
 __all__ = [
     "THREAT_KINDS", "Threat", "UAHParams", "CostParams", "MotionParams", "MotionTable",
-    "TerrainSpec", "Scenario",
+    "TerrainSpec", "Scenario", "NoFlyZone", "Geo",
 ]
 
 #: Threat types, in the order used for integer codes inside arrays (0, 1, 2).
@@ -99,6 +101,54 @@ class Threat:
     def code(self) -> int:
         """Integer type code: index into :data:`THREAT_KINDS`."""
         return THREAT_KINDS.index(self.kind)
+
+
+@dataclass(frozen=True)
+class NoFlyZone:
+    """A static no-fly area: a polygon or multipolygon in the local frame.
+
+    The cost treats it as a threat whose nearest position is the nearest point of the
+    area (:mod:`uah_jax.threats.polygons`): its distance d_b is the exact distance to the
+    polygon (0 inside), its R_max is ``margin_km`` and its cost type ``kind``.
+
+    Attributes:
+        polygons: a tuple of polygons (one for a GeoJSON ``Polygon``, several for a
+            ``MultiPolygon``); each a tuple of closed rings of ``(x, y)`` km, the
+            exterior first, then holes. Validated: closed rings, no self-intersection,
+            holes inside their exterior, polygons disjoint.
+        name: a label (e.g. the GeoJSON feature's ``name``).
+        kind: cost type, ``"gun"`` (default: eq. 27, whose inside cost grows as the
+            boundary nears), ``"radar"`` or ``"missile"``.
+        margin_km: R_max, km: a path is *clear* of the zone when every evaluation point
+            stays more than this from the polygon; ``None`` = one terrain cell
+            (``Scenario.cell_km``). Keep it >= the cost's ``d_min_km`` (half a cell by
+            default), or the inside branch of the cost never fires.
+    """
+
+    polygons: tuple
+    name: str = ""
+    kind: str = "gun"
+    margin_km: float | None = None
+
+    def __post_init__(self):
+        _check(isinstance(self.name, str), "zone.name", self.name, "must be a string")
+        where = f"zone {self.name!r}" if self.name else "zone"
+        _check(self.kind in THREAT_KINDS, f"{where}.kind", self.kind,
+               f"must be one of {THREAT_KINDS}")
+        if self.margin_km is not None:
+            _check_finite(f"{where}.margin_km", self.margin_km)
+            _check(self.margin_km > 0, f"{where}.margin_km", self.margin_km, "must be > 0")
+        object.__setattr__(self, "polygons", check_multipolygon(self.polygons, where))
+
+    @property
+    def code(self) -> int:
+        """Integer cost-type code: index into :data:`THREAT_KINDS`."""
+        return THREAT_KINDS.index(self.kind)
+
+    @property
+    def vertices(self) -> np.ndarray:
+        """Every ring point of the zone, ``[N, 2]`` km."""
+        return np.asarray([p for poly in self.polygons for ring in poly for p in ring])
 
 
 @dataclass(frozen=True)
@@ -232,6 +282,13 @@ class TerrainSpec:
         path: DEM path (``.npy``, ``.png``, ``.tif``), for ``file``; held absolute.
         z_scale, z_offset: heights = value * z_scale + z_offset (m), for ``file``.
         flip_y: reverse the file's rows (north-up images), for ``file``.
+        geo: the :class:`~uah_jax.geo.Geo` reference of the local frame (CRS, origin,
+            AMSL offset), or ``None``; set by :meth:`from_geotiff`, or given for a
+            generated terrain (``Geo.local(lat, lon)``) so that plans can be exported.
+        georeferenced: read the file as a GeoTIFF with its tags
+            (:func:`uah_jax.geo.read_geotiff`): rows and columns turned so that +x is
+            east and +y north, nodata filled by ``nodata``; set by :meth:`from_geotiff`.
+        nodata: ``"nearest"`` or ``"error"``, for ``georeferenced`` files.
     """
 
     kind: str = "generated"
@@ -241,10 +298,24 @@ class TerrainSpec:
     z_scale: float = 1.0
     z_offset: float = 0.0
     flip_y: bool = False
+    geo: Geo | None = None
+    georeferenced: bool = False
+    nodata: str = "nearest"
 
     def __post_init__(self):
         _check(self.kind in ("generated", "file"), "terrain.kind", self.kind,
                "must be 'generated' or 'file'")
+        if isinstance(self.geo, dict):
+            object.__setattr__(self, "geo", Geo(**_fields_of(Geo, self.geo, "terrain.geo")))
+        _check(self.geo is None or isinstance(self.geo, Geo), "terrain.geo", self.geo,
+               "must be a Geo or None")
+        _check(self.nodata in ("nearest", "error"), "terrain.nodata", self.nodata,
+               "must be 'nearest' or 'error'")
+        if self.georeferenced:
+            _check(self.kind == "file", "terrain.georeferenced", self.georeferenced,
+                   "needs kind 'file' (a GeoTIFF)")
+            _check(not self.flip_y, "terrain.flip_y", self.flip_y,
+                   "must be False for a georeferenced GeoTIFF (its transform orients it)")
         if self.kind == "generated":
             _check(self.style in _terrain.TERRAIN_STYLES, "terrain.style", self.style,
                    f"must be one of {sorted(_terrain.TERRAIN_STYLES)}")
@@ -263,15 +334,61 @@ class TerrainSpec:
         return cls(kind="file", path=os.fspath(path), z_scale=z_scale, z_offset=z_offset,
                    flip_y=flip_y, style="map1", seed=0)
 
+    @classmethod
+    def from_geotiff(cls, path, z_scale: float = 1.0, z_offset: float = 0.0,
+                     nodata: str = "nearest", crs: str | None = None) -> TerrainSpec:
+        """A GeoTIFF DEM with its georeferencing (needs the ``geo`` extra).
+
+        The transform, CRS and nodata value come from the file's tags
+        (:func:`uah_jax.geo.read_geotiff`); the grid is turned east/north; nodata nodes
+        get the nearest valid height (``nodata="nearest"``, with a warning when the
+        terrain is loaded) or are refused (``"error"``). The local frame puts the DEM's
+        south-west node at ``(0, 0)`` km, so a scenario on it has bounds starting at
+        ``x_min = y_min = 0`` and ``cell_km`` equal to the pixel size
+        (:meth:`uah_jax.geo.GeoRaster.bounds`). Heights are ``value * z_scale +
+        z_offset``; the file's values are taken as m above mean sea level, so
+        ``geo.amsl_offset_m = -z_offset``.
+
+        Args:
+            path: the ``.tif``/``.tiff`` file.
+            z_scale, z_offset: height = value * z_scale + z_offset (m).
+            nodata: ``"nearest"`` or ``"error"``.
+            crs: override of the file's CRS (e.g. ``"EPSG:28348"``).
+
+        Raises:
+            ValueError, FileNotFoundError: see :func:`uah_jax.geo.read_geotiff`.
+            ImportError: without the ``geo`` extra.
+        """
+        import warnings
+
+        from uah_jax.geo.geotiff import read_geotiff
+
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # the nodata warning comes when it is loaded
+            r = read_geotiff(path, nodata=nodata, crs=crs)
+        geo = dataclasses.replace(r.geo, amsl_offset_m=0.0 - float(z_offset) + 0.0)
+        return cls(kind="file", path=os.fspath(path), z_scale=z_scale, z_offset=z_offset,
+                   style="map1", seed=0, geo=geo, georeferenced=True, nodata=nodata)
+
 
 @functools.lru_cache(maxsize=16)
 def _heights(spec: TerrainSpec, shape: tuple[int, int], extent: tuple[float, float]):
     if spec.kind == "generated":
         h = _terrain.generate(spec.style, spec.seed, shape, extent)
+    elif spec.georeferenced:
+        r = _georaster(spec.path, spec.nodata, None if spec.geo is None else spec.geo.crs)
+        h = (r.heights * float(spec.z_scale) + float(spec.z_offset)).astype(np.float32)
     else:
         h = _terrain.load_heights(spec.path, spec.z_scale, spec.z_offset, spec.flip_y)
     h.setflags(write=False)
     return h
+
+
+@functools.lru_cache(maxsize=8)
+def _georaster(path: str, nodata: str, crs: str | None):
+    from uah_jax.geo.geotiff import read_geotiff
+
+    return read_geotiff(path, nodata=nodata, crs=crs)
 
 
 @dataclass(frozen=True)
@@ -291,6 +408,9 @@ class Scenario:
         uah: :class:`UAHParams`.
         cost: :class:`CostParams`.
         motion: :class:`MotionTable` (Table 3 by default).
+        zones: a tuple of :class:`NoFlyZone` (static no-fly areas), every vertex inside
+            the map. The cost sees them through
+            :func:`uah_jax.threats.scenario_field`.
     """
 
     name: str
@@ -303,6 +423,7 @@ class Scenario:
     uah: UAHParams = UAHParams()
     cost: CostParams = CostParams()
     motion: MotionTable = MotionTable()
+    zones: tuple[NoFlyZone, ...] = ()
 
     def __post_init__(self):
         b = _floats(self.bounds, 6, "bounds")
@@ -331,7 +452,26 @@ class Scenario:
                         ("motion", MotionTable)):
             if not isinstance(getattr(self, nm), typ):
                 raise TypeError(f"`{nm}` (={getattr(self, nm)!r}) must be a {typ.__name__}")
+        zones = tuple(self.zones)
+        object.__setattr__(self, "zones", zones)
+        for i, z in enumerate(zones):
+            if not isinstance(z, NoFlyZone):
+                raise TypeError(f"`zones[{i}]` (={z!r}) must be a NoFlyZone")
+            v = z.vertices
+            out = (v[:, 0] < x0) | (v[:, 0] > x1) | (v[:, 1] < y0) | (v[:, 1] > y1)
+            if np.any(out):
+                where = f"zones[{i}]" + (f" ({z.name!r})" if z.name else "")
+                _check(False, where, tuple(float(c) for c in v[np.argmax(out)]),
+                       f"has a vertex outside the map x in [{x0}, {x1}], y in [{y0}, {y1}]")
         shape = self.grid_shape
+        if self.terrain.georeferenced:
+            _check(x0 == 0.0 and y0 == 0.0, "bounds", b,
+                   "must start at x_min = y_min = 0 for a GeoTIFF terrain (its south-west "
+                   "node is the local origin)")
+            r = _georaster(self.terrain.path, self.terrain.nodata,
+                           None if self.terrain.geo is None else self.terrain.geo.crs)
+            _check(abs(r.cell_km - self.cell_km) <= 1e-9 * r.cell_km, "cell_km", self.cell_km,
+                   f"must equal the GeoTIFF's pixel size ({r.cell_km} km)")
         if self.terrain.kind == "file":
             h = _heights(self.terrain, shape, self.extent)
             _check(tuple(h.shape) == shape, "terrain", self.terrain.path,
@@ -364,6 +504,15 @@ class Scenario:
         """The :class:`~uah_jax.Terrain` pytree of this scenario."""
         return _terrain.Terrain.from_array(self.heights(), self.cell_km, self.bounds[0],
                                            self.bounds[2])
+
+    @property
+    def geo(self) -> Geo | None:
+        """The geographic reference of the local frame (``terrain.geo``), or ``None``."""
+        return self.terrain.geo
+
+    def zone_margin_km(self, zone: NoFlyZone) -> float:
+        """R_max of a no-fly zone: its ``margin_km``, or one terrain cell."""
+        return float(self.cell_km if zone.margin_km is None else zone.margin_km)
 
     def replace(self, **changes) -> Scenario:
         """A copy with some fields changed (validated again)."""
@@ -399,6 +548,8 @@ class Scenario:
         _fields_of(MotionTable, motion, "motion")
         kw["motion"] = MotionTable(**{k: MotionParams(**_fields_of(MotionParams, v, f"motion.{k}"))
                                       for k, v in motion.items()})
+        kw["zones"] = tuple(NoFlyZone(**_fields_of(NoFlyZone, z, f"zones[{i}]"))
+                            for i, z in enumerate(data.get("zones", [])))
         for k in ("bounds", "start", "target"):
             if k in kw:
                 kw[k] = tuple(kw[k])
@@ -417,7 +568,7 @@ class Scenario:
         return cls.from_dict(data, base_dir=os.path.dirname(os.path.abspath(path)))
 
 
-_NESTED = ("terrain", "threats", "uah", "cost", "motion")
+_NESTED = ("terrain", "threats", "uah", "cost", "motion", "zones")
 
 
 def _fields_of(cls, data, where: str) -> dict:

@@ -1,0 +1,1 @@
+"""Real-world inputs and outputs: georeferenced terrain, GeoJSON zones, mission files."""
