@@ -359,3 +359,16 @@ def test_path_objective_adapters_match_the_numpy_reference(presets):
         assert got == pytest.approx(ref, rel=2e-4)
         smooth = float(jax.jit(uah_jax.smooth_path_objective)(jnp.asarray(e), p, 1e-6))
         assert smooth == pytest.approx(ref, rel=2e-4)
+
+
+@pytest.mark.parametrize("dz,violated", [(-10.0, False), (10.0, True)])
+def test_pitch_limit_applies_to_descents(dz, violated):
+    """Catches eq. 34's |alpha_k| compared without the absolute value (dives pass)."""
+    s = _flat((0.0, 50.0, 800.0), (100.0, 50.0, 100.0))
+    p = uah_jax.make_problem(s, n_waypoints=99, segment_samples=0)  # planes 1 km apart
+    drop = 1000.0 * math.tan(math.radians(30.0)) + dz
+    z = np.linspace(800.0 - drop, 100.0, 100)[:99]  # gentle afterwards
+    E = np.concatenate([np.full(99, 50.0), z]).astype(np.float32)
+    g2 = float(_jit_terms(p, jnp.asarray(E)).g2)
+    assert g2 == (1e4 if violated else 0.0)
+    assert g2 == ref_terms(s, E, 99, 0)["g2"]

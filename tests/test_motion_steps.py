@@ -53,3 +53,18 @@ def test_paper_speed_ramp_follows_the_step_time(t):
     ramp = min((t + dt) / T, 1.0)
     expect = v + ramp * (1.0 - mp.c1) * 1.0 * (mp.mean_speed_kmh - v)  # Xi_t = 1 on flat
     assert float(new.speed) == pytest.approx(expect, abs=1e-5)
+
+
+def test_roulette_never_takes_a_blocked_candidate_at_the_ends_of_u():
+    """Catches eq. 12's roulette comparing cum < u (u = 0 then takes a blocked -90 deg)."""
+    # 700 m per km along y: +-90 deg candidates climb 35 deg (> radar's 30: blocked),
+    # +-45 deg ones 26 deg (allowed); east is flat.
+    y, x = np.mgrid[:41, :41].astype(np.float32)
+    terrain = Terrain.from_array(500.0 + 700.0 * (y - 20.0), 1.0)
+    prm = motion.step_params(TABLE["radar"], 1, dt=0.1, t_total=1.0)
+    st = _state(0, 30.0)
+    lo, info = motion.step_with_uniform(jnp.float32(0.0), st, prm, terrain, 0.0)
+    np.testing.assert_allclose(np.asarray(info.probs)[[0, 4]], 0.0)
+    assert int(info.turn) == -1
+    hi, info = motion.step_with_uniform(jnp.float32(1.0 - 2.0**-24), st, prm, terrain, 0.0)
+    assert int(info.turn) == 1
