@@ -1,1 +1,19 @@
-"""Real-world inputs and outputs: georeferenced terrain, GeoJSON zones, mission files."""
+"""Real-world inputs and outputs: georeferenced terrain, GeoJSON threats and no-fly
+zones, and mission files for ground-control software (``docs/model.md``, "Real-world
+data").
+
+Importing this package imports no optional dependency; the functions that need the
+``geo`` extra (``pip install "uah-jax[geo]"``: tifffile, pyproj, scipy) import it when
+called and raise an ``ImportError`` naming the extra otherwise.
+"""
+
+from uah_jax.geo._export import FORMATS, Route, export, route
+from uah_jax.geo.build import geo_scenario
+from uah_jax.geo.geojson import add_geojson, read_geojson
+from uah_jax.geo.georef import WGS84, Geo
+from uah_jax.geo.geotiff import NODATA_RULES, GeoRaster, read_geotiff
+
+__all__ = [
+    "Geo", "WGS84", "GeoRaster", "read_geotiff", "NODATA_RULES", "read_geojson",
+    "add_geojson", "geo_scenario", "export", "route", "Route", "FORMATS",
+]
