@@ -345,3 +345,25 @@ def test_greedy_keeps_the_source_on_a_tie():
     out = colony.greedy_many(s, jnp.asarray([0, 0]), -jnp.ones((2, 2)), jnp.asarray([5.0, 5.0]),
                              jnp.ones(2, bool))
     np.testing.assert_array_equal(np.asarray(out.trials), [4, 2])
+
+
+@pytest.mark.parametrize("variant", ["paper", "anchored"])
+def test_cts_scouts_land_inside_the_box(variant):
+    """Catches the scouts' new sources (eq. 49) left unclipped to the eq. 20 box."""
+    # The paper's eq. 48 weights sum to 0, so x_vir and eq. 49's source can lie far
+    # outside; limit 0 makes every source scout.
+    sn = 8
+    lo, hi = jnp.asarray([0.0, 10.0, -5.0]), jnp.asarray([1.0, 11.0, -4.0])
+    x = colony.uniform_in_box(jax.random.key(1), (sn, 3), lo, hi)
+    f = jnp.sum(x * x, axis=1)
+    s0 = colony.ColonyState(x=x, f=f, trials=jnp.zeros(sn, jnp.int32), best_x=x[0],
+                            best_f=jnp.min(f), n_evals=jnp.asarray(sn, jnp.int32))
+    cfg = cts_abc.CTSConfig(colony_size=sn, max_iter=4, m=3, variant=variant)
+    step = jax.jit(lambda s, k: cts_abc.step(
+        s, k, jnp.int32(1), objective=lambda v: jnp.sum(v * v), lower=lo, upper=hi,
+        data=None, config=cfg, params=cts_abc.CTSParams(0, 0.7, 0.4).checked()))
+    for seed in range(4):
+        out, n = step(s0, jax.random.key(seed))
+        assert int(n) == sn
+        got = np.asarray(out.x)
+        assert np.all(got >= np.asarray(lo)) and np.all(got <= np.asarray(hi)), seed
