@@ -1,6 +1,6 @@
 """uah_jax: ground-threat-prediction path planning for an unmanned autonomous helicopter."""
 
-from uah_jax import optim, plot, scenarios, testfns
+from uah_jax import geo, optim, plot, scenarios, testfns
 from uah_jax.cost import (
     CostTerms,
     Problem,
@@ -14,11 +14,13 @@ from uah_jax.cost import (
     smooth_path_objective,
     straight_line,
 )
+from uah_jax.geo import Geo, export
 from uah_jax.plan import Assessment, assess
 from uah_jax.scenario import (
     CostParams,
     MotionParams,
     MotionTable,
+    NoFlyZone,
     Scenario,
     TerrainSpec,
     Threat,
@@ -29,9 +31,12 @@ from uah_jax.threats import (
     DiscField,
     Forecast,
     GridField,
+    PolygonField,
+    StackedField,
     StaticField,
     ThreatField,
     forecast,
+    scenario_field,
     static_field,
 )
 
@@ -46,4 +51,5 @@ __all__ = [
     "smooth_cost_terms", "smooth_path_cost", "path_objective", "smooth_path_objective",
     "straight_line",
     "Assessment", "assess",
+    "geo", "Geo", "export", "NoFlyZone", "PolygonField", "StackedField", "scenario_field",
 ]

@@ -15,6 +15,14 @@ from uah_jax.threats.motion import (
     step,
     step_params,
 )
+from uah_jax.threats.polygons import (
+    PolygonField,
+    StackedField,
+    add_zones,
+    polygon_field,
+    scenario_field,
+    stack_fields,
+)
 from uah_jax.threats.zones import hdr_threshold, no_fly_zones, zone_boundary
 
 __all__ = [
@@ -24,4 +32,6 @@ __all__ = [
     "disc_field",
     "diffusion_kernel", "diffuse", "hdr_threshold", "no_fly_zones", "zone_boundary",
     "distance_transform", "distance_transform_full",
+    "PolygonField", "StackedField", "polygon_field", "stack_fields", "add_zones",
+    "scenario_field",
 ]
