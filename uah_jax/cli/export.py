@@ -1,0 +1,117 @@
+"""``uah-jax export SCENARIO --out FILE [--waypoints W] [--format F] [--n N]``: a path as a
+mission file for ground-control software or GIS.
+
+Writes the path with the scenario's threats and no-fly zones as a QGroundControl
+``.plan``, an ArduPilot / Mission Planner ``.waypoints`` (QGC WPL 110), a GeoJSON or a
+KML file (:func:`uah_jax.export`; the format follows the suffix of ``--out`` unless
+``--format`` is given). The path is ``--waypoints`` (a ``.npy`` array ``[m, 3]`` or a
+``.json`` list of ``[x km, y km, z m]``, or a JSON object with a ``"waypoints"`` list),
+or else the straight S→T line with ``N`` waypoints. The scenario needs a geographic
+reference (a GeoTIFF terrain, or ``terrain.geo``); altitudes are written above mean sea
+level (``docs/model.md``, "Real-world data"). Needs the ``geo`` extra.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+
+import numpy as np
+
+import uah_jax
+from uah_jax.cli._common import CliError, load_scenario, one_line
+from uah_jax.geo._export import FORMATS
+
+__all__ = ["add_parser", "run"]
+
+
+def add_parser(subparsers):
+    """Adds ``export`` to an ``argparse`` subparsers object.
+
+    Args:
+        subparsers: the object returned by ``ArgumentParser.add_subparsers``.
+
+    Returns:
+        The new ``ArgumentParser``.
+    """
+    p = subparsers.add_parser(
+        "export", help="write a path as a .plan, .waypoints, .geojson or .kml mission file",
+        description=__doc__.split("\n\n")[0].replace("``", ""))
+    p.add_argument("scenario", help="a scenario .json file with a geographic reference")
+    p.add_argument("--out", required=True,
+                   help="output file; its suffix picks the format (.plan, .waypoints, "
+                   ".geojson, .kml)")
+    p.add_argument("--waypoints", default=None,
+                   help="the path: .npy [m, 3] or .json (x km, y km, z m); default: the "
+                   "straight S->T line")
+    p.add_argument("--format", choices=sorted(FORMATS), default=None,
+                   help="override the format implied by the suffix of --out")
+    p.add_argument("--n", type=int, default=20,
+                   help="waypoints of the straight line without --waypoints (default: 20)")
+    p.add_argument("--firmware", choices=("px4", "ardupilot", "generic"), default="px4",
+                   help=".plan firmware type (default: px4)")
+    p.add_argument("--above-terrain", action="store_true",
+                   help=".plan items in QGroundControl's calculated-above-terrain mode")
+    return p
+
+
+def _read_waypoints(path: str) -> np.ndarray:
+    try:
+        if path.lower().endswith(".npy"):
+            arr = np.load(path, allow_pickle=False)
+        elif path.lower().endswith(".json"):
+            with open(path, encoding="utf-8") as fh:
+                data = json.load(fh)
+            arr = data.get("waypoints") if isinstance(data, dict) else data
+        else:
+            raise CliError(f"--waypoints {path!r} must be a .npy or .json file")
+    except OSError as e:
+        raise CliError(f"cannot read --waypoints {path!r}: {e.strerror or e}") from None
+    except (ValueError, TypeError) as e:  # bad JSON, a pickled .npy
+        raise CliError(f"--waypoints {path!r}: {one_line(e)}") from None
+    try:
+        arr = np.asarray(arr, np.float64)
+    except (TypeError, ValueError):
+        raise CliError(f"--waypoints {path!r} must hold an [m, 3] array of numbers") from None
+    return arr
+
+
+def run(args) -> int:
+    """Runs ``export`` for parsed ``args`` (``scenario``, ``out``, ``waypoints``,
+    ``format``, ``n``, ``firmware``, ``above_terrain``).
+
+    Returns:
+        0 on success.
+
+    Raises:
+        CliError: a bad scenario, ``--n``, waypoints file or output file, a scenario
+            without a geographic reference, or a missing ``geo`` extra.
+    """
+    if args.n < 1:
+        raise CliError(f"--n must be >= 1 (got {args.n})")
+    scenario = load_scenario(args.scenario)
+    if scenario.geo is None:
+        raise CliError(f"scenario {scenario.name!r} has no geographic reference: build it "
+                       "on a GeoTIFF (TerrainSpec.from_geotiff) or give its terrain "
+                       "geo=Geo.local(lat, lon)")
+    if args.waypoints is not None:
+        waypoints, what = _read_waypoints(args.waypoints), f"the path {args.waypoints}"
+    else:
+        problem = uah_jax.make_problem(scenario, n_waypoints=args.n)
+        waypoints = np.asarray(uah_jax.decode(problem, uah_jax.straight_line(problem)))
+        what = f"the straight S->T line ({args.n} waypoints)"
+    folder = os.path.dirname(os.path.abspath(args.out))
+    if not os.path.isdir(folder):
+        raise CliError(f"cannot write {args.out!r}: folder {folder!r} does not exist")
+    try:
+        uah_jax.export(waypoints, args.out, args.format, scenario=scenario,
+                       firmware=args.firmware, above_terrain=args.above_terrain)
+    except ImportError as e:
+        raise CliError(one_line(e)) from None
+    except (ValueError, TypeError) as e:
+        raise CliError(f"cannot export {what}: {one_line(e)}") from None
+    except OSError as e:
+        raise CliError(f"cannot write {args.out!r}: {e.strerror or e}") from None
+    print(f"wrote {args.out} ({what}, {len(scenario.threats)} threat(s), "
+          f"{len(scenario.zones)} no-fly zone(s))")
+    return 0
