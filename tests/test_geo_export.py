@@ -1,0 +1,295 @@
+"""Mission export: QGroundControl .plan, QGC WPL 110 .waypoints, GeoJSON, KML.
+
+Each file is read back by an independent reader (pymavlink's own mission loader, the
+json module against QGroundControl's documented plan schema, ElementTree) and all four
+must agree with the library's lat/lon of the waypoints to 1e-7 degrees.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import xml.etree.ElementTree as ET
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+import uah_jax
+from uah_jax.geo import Geo, export, route
+from uah_jax.scenario import NoFlyZone, TerrainSpec, Threat
+
+pytest.importorskip("pyproj")
+
+OFFSET = 120.0  # AMSL of the map datum
+
+
+@pytest.fixture(scope="module")
+def scenario():
+    ext = ((60.0, 60.0), (90.0, 60.0), (95.0, 100.0), (70.0, 110.0), (60.0, 60.0))
+    hole = ((70.0, 70.0), (70.0, 80.0), (80.0, 80.0), (80.0, 70.0), (70.0, 70.0))  # CW
+    zone = NoFlyZone(polygons=((ext, hole), (((150.0, 20.0), (170.0, 20.0), (160.0, 40.0),
+                                                (150.0, 20.0)),)), name="range", margin_km=2)
+    geo = Geo.local(47.4, 8.55, at_km=(100.0, 100.0), amsl_offset_m=OFFSET)
+    return uah_jax.scenarios.map1().replace(
+        terrain=TerrainSpec(style="map1", seed=1, geo=geo), zones=(zone,),
+        threats=(Threat("radar", 21, 117, radius_km=40), Threat("gun", 157, 135, radius_km=35)))
+
+
+@pytest.fixture(scope="module")
+def waypoints(scenario):
+    p = uah_jax.make_problem(scenario, n_waypoints=8)
+    E = np.asarray(uah_jax.straight_line(p)).copy()
+    E[:8] += 15.0 * np.sin(np.arange(8))  # some wiggle in y
+    E[8:] += 100.0
+    return np.asarray(uah_jax.decode(p, E), np.float64)
+
+
+def _expected(scenario, wp):
+    lat, lon = scenario.geo.to_latlon(wp[:, 0], wp[:, 1])
+    return lat, lon, wp[:, 2] + OFFSET
+
+
+def test_waypoints_read_by_pymavlink(tmp_path, scenario, waypoints):
+    mavwp = pytest.importorskip("pymavlink.mavwp")
+    path = export(waypoints, tmp_path / "m.waypoints", scenario=scenario)
+    lines = (tmp_path / "m.waypoints").read_text().splitlines()
+    assert lines[0] == "QGC WPL 110"
+    assert all(len(line.split("\t")) == 12 for line in lines[1:])
+    loader = mavwp.MAVWPLoader()
+    assert loader.load(str(path)) == len(waypoints) + 1
+    lat, lon, alt = _expected(scenario, waypoints)
+    home = loader.wp(0)
+    assert home.current == 1 and home.frame == 0 and home.command == 16
+    assert abs(home.x - lat[0]) < 1e-7 and abs(home.y - lon[0]) < 1e-7
+    ground = float(scenario.terrain_model().height(waypoints[0, 0], waypoints[0, 1]))
+    assert home.z == pytest.approx(ground + OFFSET, abs=2e-3)
+    for i in range(len(waypoints)):
+        w = loader.wp(i + 1)
+        assert w.seq == i + 1 and w.frame == 0 and w.autocontinue == 1
+        assert w.command == (22 if i == 0 else 16)
+        assert abs(w.x - lat[i]) < 1e-7 and abs(w.y - lon[i]) < 1e-7
+        assert w.z == pytest.approx(alt[i], abs=1e-3)
+
+
+# QGroundControl's documented plan file format: key -> type (or nested schema).
+PLAN_SCHEMA = {
+    "fileType": str, "version": int, "groundStation": str,
+    "mission": {"version": int, "firmwareType": int, "vehicleType": int,
+                "cruiseSpeed": float, "hoverSpeed": float, "plannedHomePosition": list,
+                "items": list, "globalPlanAltitudeMode": int},
+    "geoFence": {"version": int, "circles": list, "polygons": list},
+    "rallyPoints": {"version": int, "points": list},
+}
+ITEM_SCHEMA = {"type": str, "autoContinue": bool, "command": int, "doJumpId": int,
+               "frame": int, "params": list, "AMSLAltAboveTerrain": (type(None), float),
+               "Altitude": float, "AltitudeMode": int}
+
+
+def _check_schema(obj, schema, where="plan"):
+    assert set(obj) == set(schema), (where, sorted(set(obj) ^ set(schema)))
+    for k, t in schema.items():
+        if isinstance(t, dict):
+            _check_schema(obj[k], t, f"{where}.{k}")
+        else:
+            assert isinstance(obj[k], t) and not (t is int and isinstance(obj[k], bool)), \
+                (f"{where}.{k}", obj[k])
+
+
+@pytest.mark.parametrize("above_terrain", [False, True])
+def test_plan_matches_qgroundcontrol_schema(tmp_path, scenario, waypoints, above_terrain):
+    export(waypoints, tmp_path / "m.plan", scenario=scenario, above_terrain=above_terrain)
+    plan = json.loads((tmp_path / "m.plan").read_text())
+    _check_schema(plan, PLAN_SCHEMA)
+    assert plan["fileType"] == "Plan" and plan["version"] == 1
+    assert plan["groundStation"] == "QGroundControl"
+    m = plan["mission"]
+    assert m["version"] == 2 and m["firmwareType"] == 12 and m["vehicleType"] == 4
+    assert m["cruiseSpeed"] == pytest.approx(200 / 3.6)
+    lat, lon, alt = _expected(scenario, waypoints)
+    assert len(m["items"]) == len(waypoints)
+    ground = [float(scenario.terrain_model().height(x, y)) for x, y, _ in waypoints]
+    for i, item in enumerate(m["items"]):
+        _check_schema(item, ITEM_SCHEMA, f"items[{i}]")
+        assert item["type"] == "SimpleItem" and item["autoContinue"] is True
+        assert item["command"] == (22 if i == 0 else 16) and item["doJumpId"] == i + 1
+        assert item["frame"] == 0 and len(item["params"]) == 7
+        assert abs(item["params"][4] - lat[i]) < 1e-7 and abs(item["params"][5] - lon[i]) < 1e-7
+        assert item["params"][6] == pytest.approx(alt[i], abs=1e-3)
+        if above_terrain:
+            assert item["AltitudeMode"] == 3
+            assert item["AMSLAltAboveTerrain"] == pytest.approx(alt[i], abs=1e-3)
+            assert item["Altitude"] == pytest.approx(waypoints[i, 2] - ground[i], abs=0.05)
+        else:
+            assert item["AltitudeMode"] == 2 and item["AMSLAltAboveTerrain"] is None
+            assert item["Altitude"] == pytest.approx(alt[i], abs=1e-3)
+    home = m["plannedHomePosition"]
+    assert len(home) == 3 and abs(home[0] - lat[0]) < 1e-7 and abs(home[1] - lon[0]) < 1e-7
+    fence = plan["geoFence"]
+    assert len(fence["circles"]) == 2 and len(fence["polygons"]) == 2
+    for c, t in zip(fence["circles"], scenario.threats):
+        assert c["inclusion"] is False and c["version"] == 1
+        assert c["circle"]["radius"] == pytest.approx(1000 * t.radius_km)
+        clat, clon = scenario.geo.to_latlon(t.x, t.y)
+        assert abs(c["circle"]["center"][0] - clat) < 1e-7
+        assert abs(c["circle"]["center"][1] - clon) < 1e-7
+    poly = fence["polygons"][0]
+    assert poly["inclusion"] is False and poly["version"] == 1
+    assert len(poly["polygon"]) == 4 and all(len(v) == 2 for v in poly["polygon"])
+    plat, plon = scenario.geo.to_latlon(60.0, 60.0)
+    assert [plat, plon] in [pytest.approx(v, abs=1e-9) for v in poly["polygon"]]
+    assert plan["rallyPoints"] == {"version": 2, "points": []}
+
+
+def _ring_area(ring):
+    r = np.asarray(ring)[:, :2]
+    return 0.5 * np.sum(r[:-1, 0] * r[1:, 1] - r[1:, 0] * r[:-1, 1])
+
+
+def test_geojson_order_closed_rings_and_orientation(tmp_path, scenario, waypoints):
+    export(waypoints, tmp_path / "m.geojson", scenario=scenario)
+    fc = json.loads((tmp_path / "m.geojson").read_text())
+    assert fc["type"] == "FeatureCollection"
+    path = [f for f in fc["features"] if f["properties"].get("role") == "path"]
+    assert len(path) == 1 and path[0]["geometry"]["type"] == "LineString"
+    coords = np.asarray(path[0]["geometry"]["coordinates"])
+    lat, lon, alt = _expected(scenario, waypoints)
+    assert coords.shape == (len(waypoints), 3)
+    np.testing.assert_allclose(coords[:, 0], lon, atol=1e-7)  # [lon, lat, alt] (RFC 7946)
+    np.testing.assert_allclose(coords[:, 1], lat, atol=1e-7)
+    np.testing.assert_allclose(coords[:, 2], alt, atol=1e-6)
+    props = path[0]["properties"]
+    assert len(props["agl_m"]) == len(waypoints) and props["t_h"][0] == 0.0
+    polys = [f for f in fc["features"] if f["geometry"]["type"] == "Polygon"]
+    zones = [f for f in polys if f["properties"]["role"] == "no-fly zone"]
+    discs = [f for f in polys if f["properties"]["role"] == "threat"]
+    assert len(zones) == 2 and len(discs) == 2
+    assert zones[0]["properties"]["t_h"] is None and discs[0]["properties"]["t_h"] == 0.0
+    assert zones[0]["properties"]["margin_m"] == pytest.approx(2000.0)
+    for f in polys:
+        rings = f["geometry"]["coordinates"]
+        for k, ring in enumerate(rings):
+            assert ring[0] == ring[-1] and len(ring) >= 4
+            assert all(-180 <= p[0] <= 180 and -90 <= p[1] <= 90 for p in ring)
+            area = _ring_area(ring)
+            assert (area > 0) if k == 0 else (area < 0)  # exterior CCW, holes CW
+    assert len(zones[0]["geometry"]["coordinates"]) == 2  # the hole is kept
+
+
+def test_kml_parses_and_agrees(tmp_path, scenario, waypoints):
+    export(waypoints, tmp_path / "m.kml", scenario=scenario)
+    ns = {"k": "http://www.opengis.net/kml/2.2"}
+    root = ET.parse(tmp_path / "m.kml").getroot()
+    line = root.find(".//k:LineString", ns)
+    assert line.find("k:altitudeMode", ns).text == "absolute"
+    pts = np.asarray([[float(v) for v in p.split(",")]
+                      for p in line.find("k:coordinates", ns).text.split()])
+    lat, lon, alt = _expected(scenario, waypoints)
+    np.testing.assert_allclose(pts[:, 0], lon, atol=1e-7)
+    np.testing.assert_allclose(pts[:, 1], lat, atol=1e-7)
+    np.testing.assert_allclose(pts[:, 2], alt, atol=1e-3)
+    polys = root.findall(".//k:Polygon", ns)
+    assert len(polys) == 4  # two zone polygons and two threat discs
+    assert len(polys[0].findall("k:innerBoundaryIs", ns)) == 1
+
+
+def test_all_four_formats_agree(tmp_path, scenario, waypoints):
+    mavwp = pytest.importorskip("pymavlink.mavwp")
+    for suffix in (".plan", ".waypoints", ".geojson", ".kml"):
+        export(waypoints, tmp_path / f"m{suffix}", scenario=scenario)
+    loader = mavwp.MAVWPLoader()
+    loader.load(str(tmp_path / "m.waypoints"))
+    a = np.asarray([[loader.wp(i).x, loader.wp(i).y] for i in range(1, loader.count())])
+    items = json.loads((tmp_path / "m.plan").read_text())["mission"]["items"]
+    b = np.asarray([it["params"][4:6] for it in items])
+    fc = json.loads((tmp_path / "m.geojson").read_text())
+    c = np.asarray(fc["features"][0]["geometry"]["coordinates"])[:, 1::-1]
+    ns = {"k": "http://www.opengis.net/kml/2.2"}
+    text = ET.parse(tmp_path / "m.kml").getroot().find(".//k:LineString/k:coordinates", ns).text
+    d = np.asarray([[float(v) for v in p.split(",")[:2]] for p in text.split()])[:, ::-1]
+    for other in (b, c, d):
+        assert other.shape == a.shape and np.max(np.abs(other - a)) < 1e-7
+
+
+def test_inputs_route_pair_result_and_mission_record(tmp_path, scenario, waypoints):
+    r0 = route(waypoints, scenario)
+    for obj in [(waypoints, scenario), r0, SimpleNamespace(waypoints=waypoints,
+                                                           scenario=scenario)]:
+        r = route(obj)
+        np.testing.assert_array_equal(r.waypoints, waypoints)
+        assert r.scenario == scenario
+    plans = [SimpleNamespace(waypoints=waypoints[::-1], zone_times=np.array([0.0, 0.5]),
+                             zone_disc=np.array([[[50, 50, 3.0], [52, 50, 4.0]],
+                                                 [[0, 0, 0.0], [0, 0, 0.0]]]))]
+    mission = SimpleNamespace(scenario=scenario.to_dict(), plans=plans, track_xyz=waypoints,
+                              track_t=np.linspace(0, 1, len(waypoints)))
+    r = route(mission)
+    np.testing.assert_array_equal(r.waypoints, waypoints)
+    np.testing.assert_array_equal(r.times_h, mission.track_t)
+    assert r.discs.shape == (2, 5)  # the point threat's zero-radius discs are left out
+    np.testing.assert_array_equal(route(mission, which="first").waypoints, waypoints[::-1])
+    export(mission, tmp_path / "m.geojson")
+    fc = json.loads((tmp_path / "m.geojson").read_text())
+    times = sorted(f["properties"]["t_h"] for f in fc["features"]
+                   if f["properties"].get("role") == "forecast zone")
+    assert times == [0.0, 0.5]
+    with pytest.raises(ValueError, match="which"):
+        route(mission, which="middle")
+
+
+def test_errors(tmp_path, scenario, waypoints):
+    with pytest.raises(ValueError, match="format"):
+        export(waypoints, tmp_path / "m.txt", scenario=scenario)
+    with pytest.raises(ValueError, match="format"):
+        export(waypoints, tmp_path / "m.plan", "gpx", scenario=scenario)
+    with pytest.raises(ValueError, match="scenario"):
+        export(waypoints, tmp_path / "m.plan")
+    with pytest.raises(ValueError, match=r"\[m >= 2, 3\]"):
+        export(waypoints[:, :2], tmp_path / "m.plan", scenario=scenario)
+    with pytest.raises(ValueError, match="geographic reference"):
+        export(waypoints, tmp_path / "m.plan", scenario=uah_jax.scenarios.map1())
+    with pytest.raises(ValueError, match="firmware"):
+        export(waypoints, tmp_path / "m.plan", scenario=scenario, firmware="inav")
+    assert not (tmp_path / "m.plan").exists()
+    export(waypoints, tmp_path / "m.plan", scenario=scenario, firmware="ardupilot")
+    plan = json.loads((tmp_path / "m.plan").read_text())
+    assert plan["mission"]["firmwareType"] == 3
+
+
+def _cli(argv):
+    from uah_jax.cli import export as cmd
+
+    parser = argparse.ArgumentParser(prog="uah-jax")
+    cmd.add_parser(parser.add_subparsers(dest="command")).set_defaults(_run=cmd.run)
+    args = parser.parse_args(argv)
+    return args._run(args)
+
+
+def test_cli_export(tmp_path, scenario, waypoints, capsys):
+    from uah_jax.cli._common import CliError
+
+    scenario.to_json(tmp_path / "s.json")
+    assert _cli(["export", str(tmp_path / "s.json"), "--out", str(tmp_path / "a.plan"),
+                 "--n", "5"]) == 0
+    items = json.loads((tmp_path / "a.plan").read_text())["mission"]["items"]
+    assert len(items) == 7  # S, 5 waypoints, T: the straight line
+    assert "wrote" in capsys.readouterr().out
+    np.save(tmp_path / "w.npy", waypoints)
+    (tmp_path / "w.json").write_text(json.dumps({"waypoints": waypoints.tolist()}))
+    for w in ("w.npy", "w.json"):
+        assert _cli(["export", str(tmp_path / "s.json"), "--out", str(tmp_path / "b.kml"),
+                     "--waypoints", str(tmp_path / w)]) == 0
+    assert _cli(["export", str(tmp_path / "s.json"), "--out", str(tmp_path / "c.out"),
+                 "--format", "waypoints"]) == 0
+    assert (tmp_path / "c.out").read_text().startswith("QGC WPL 110")
+    uah_jax.scenarios.map1().to_json(tmp_path / "plain.json")
+    bad = [
+        (["--out", str(tmp_path / "x.plan")], "geographic reference", "plain.json"),
+        (["--out", str(tmp_path / "x.gpx")], "export format", "s.json"),
+        (["--out", str(tmp_path / "no" / "x.plan")], "does not exist", "s.json"),
+        (["--out", str(tmp_path / "x.plan"), "--waypoints", str(tmp_path / "nope.npy")],
+         "cannot read", "s.json"),
+    ]
+    for extra, match, scn in bad:
+        with pytest.raises(CliError, match=match):
+            _cli(["export", str(tmp_path / scn)] + extra)
