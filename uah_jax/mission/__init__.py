@@ -1,0 +1,25 @@
+"""The replanning driver (the paper's Fig. 2): fly a mission, record it, score it.
+
+:func:`fly` runs the predict–plan–warn–replan loop and returns a :class:`Mission`
+record (Tables 5–6 via :meth:`Mission.table`, ``save``/``load``);
+:func:`evaluate_plans` scores fixed plans over many true worlds;
+:func:`compare_strategies` puts the four strategies side by side.
+"""
+
+from uah_jax.mission.driver import (
+    STRATEGIES,
+    PlanOutcome,
+    default_forecast_options,
+    exposure_of,
+    fly,
+    optim_planner,
+)
+from uah_jax.mission.evaluate import compare_strategies, evaluate_plans, world_keys
+from uah_jax.mission.exposure import Exposure, exposure
+from uah_jax.mission.record import Mission, PlanRecord, plan_label
+
+__all__ = [
+    "fly", "STRATEGIES", "PlanOutcome", "optim_planner", "default_forecast_options",
+    "exposure_of", "evaluate_plans", "compare_strategies", "world_keys", "Exposure",
+    "exposure", "Mission", "PlanRecord", "plan_label",
+]

@@ -1,0 +1,135 @@
+"""True exposure of plans over many worlds, and the four strategies side by side.
+
+:func:`evaluate_plans` scores fixed plans (flown from S at ``t = 0`` at constant speed,
+never replanned: the ``"static"`` and ``"predict"`` strategies) against many true worlds
+in one vmapped program; world ``i`` is the same realisation :func:`~uah_jax.mission.fly`
+meets with ``world_key=world_keys[i]`` (:mod:`uah_jax.mission.world`).
+:func:`compare_strategies` flies the replanning strategies world by world and scores
+the fixed plans over (many more) worlds.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+import time
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from uah_jax.mission import world as _world
+from uah_jax.mission.driver import STRATEGIES, _path, fly
+from uah_jax.mission.exposure import exposure
+from uah_jax.scenario import Scenario
+from uah_jax.threats import _forecast
+from uah_jax.threats.motion import initial_states
+from uah_jax.threats.slots import threat_slots
+
+__all__ = ["evaluate_plans", "compare_strategies", "world_keys"]
+
+
+def world_keys(seed: int, n: int):
+    """``[n]`` world keys from one seed (the benchmark's and the CLI's worlds)."""
+    return jax.random.split(jax.random.fold_in(jax.random.key(seed), 0x3011D), n)
+
+
+@functools.partial(jax.jit, static_argnames=("substeps",))
+def _batched_exposure(times, points, threat_xy, radius, active, substeps=8):
+    return jax.vmap(lambda xy: exposure(times, points, xy, radius, active,
+                                        substeps=substeps))(threat_xy)
+
+
+def evaluate_plans(world_keys, scenario: Scenario, plans, *, control_slices: int = 1,
+                   dt_h: float = 2.0 / 60.0, speed_model: str = "recover") -> list[dict]:
+    """True exposure of fixed plans over many worlds (one vmapped program per plan).
+
+    Args:
+        world_keys: ``[B]`` typed world keys.
+        scenario: the :class:`~uah_jax.Scenario`.
+        plans: waypoint arrays ``[n+2, 3]`` (e.g. ``mission.plans[0].waypoints``), each
+            flown from its first point at ``t = 0``.
+        control_slices, dt_h, speed_model: as in :func:`~uah_jax.mission.fly` (the
+            track is sampled at the control steps, as a flight records it).
+
+    Returns:
+        One dict per plan of ``[B]`` NumPy arrays: ``time_h``, ``distance_km``, ``any``
+        (bool, exposed at all) and ``margin_km`` ``[B, K]``; plus ``length_km``.
+    """
+    v = scenario.uah.speed_kmh
+    cdt = control_slices * dt_h
+    horizon = _forecast.default_horizon(scenario)
+    params = _world.world_params(scenario, dt_h=dt_h, t_total=horizon, speed_model=speed_model)
+    init = initial_states(scenario)
+    terrain = scenario.terrain_model()
+    slots = threat_slots(scenario)
+    out = []
+    for wps in plans:
+        path = _path(wps)
+        t_arr = path.length / v
+        j = int(math.ceil(t_arr / cdt - 1e-9))
+        times = np.concatenate([np.arange(j) * cdt, [t_arr]])
+        pts = path.at(v * times)
+        xy = _world.world_tracks(world_keys, init, params, terrain,
+                                 n_steps=j * control_slices)  # [B, K, j*cs + 1, 2]
+        idx = np.arange(j) * control_slices
+        frac = (t_arr - (j - 1) * cdt) / cdt
+        last = (1 - frac) * xy[:, :, (j - 1) * control_slices] + frac * xy[:, :, -1]
+        txy = jnp.concatenate([xy[:, :, idx], last[:, :, None]], axis=2)
+        e = jax.device_get(_batched_exposure(times, pts, txy, slots.radius, slots.active))
+        out.append(dict(time_h=np.asarray(e.time_h), distance_km=np.asarray(e.distance_km),
+                        any=np.asarray(e.time_h) > 0, margin_km=np.asarray(e.margin_km),
+                        length_km=path.length))
+    return out
+
+
+def compare_strategies(key, scenario: Scenario, *, worlds: int = 20,
+                       fixed_worlds: int = 1000, seed: int = 0, strategies=STRATEGIES,
+                       progress=None, **fly_options) -> dict:
+    """The strategies' true exposure, path length and compute time on the same worlds.
+
+    Replanning strategies fly ``worlds`` worlds one by one; the fixed-plan strategies
+    plan once (their plan does not depend on the world) and are scored over
+    ``fixed_worlds`` worlds with :func:`evaluate_plans` (the first ``worlds`` of which are
+    the replanning strategies' worlds).
+
+    Returns:
+        ``{strategy: {"worlds", "mean_time_min", "mean_distance_km", "frac_exposed",
+        "path_length_km", "compute_s"}}``.
+    """
+    n_all = max(worlds, fixed_worlds)
+    wk = world_keys(seed, n_all)
+    res = {}
+    for strat in strategies:
+        t0 = time.perf_counter()
+        if strat in ("static", "predict"):
+            m = fly(key, scenario, strategy=strat, world_key=wk[0], **fly_options)
+            cs = m.options["control_slices"]
+            dt = m.options["forecast_options"].get("dt_h", 2.0 / 60.0)
+            sm = m.options["forecast_options"].get("speed_model", "recover")
+            plan_s = m.timings["forecast"] + m.timings["solve"]
+            e = evaluate_plans(wk[:fixed_worlds], scenario, [m.plans[0].waypoints],
+                               control_slices=cs, dt_h=dt, speed_model=sm)[0]
+            res[strat] = dict(worlds=int(fixed_worlds),
+                              mean_time_min=float(e["time_h"].mean() * 60),
+                              mean_distance_km=float(e["distance_km"].mean()),
+                              frac_exposed=float(e["any"].mean()),
+                              path_length_km=float(e["length_km"]), compute_s=plan_s,
+                              eval_s=time.perf_counter() - t0 - m.timings["total"])
+        else:
+            tt, dd, ln, cs_ = [], [], [], []
+            for i in range(worlds):
+                m = fly(key, scenario, strategy=strat, world_key=wk[i], **fly_options)
+                tt.append(m.exposure["time_h"])
+                dd.append(m.exposure["distance_km"])
+                ln.append(m.path_length_km)
+                cs_.append(m.timings["forecast"] + m.timings["solve"] + m.timings["check"])
+                if progress is not None:
+                    progress(strat, i + 1, worlds)
+            tt = np.asarray(tt)
+            res[strat] = dict(worlds=int(worlds), mean_time_min=float(tt.mean() * 60),
+                              mean_distance_km=float(np.mean(dd)),
+                              frac_exposed=float((tt > 0).mean()),
+                              path_length_km=float(np.mean(ln)),
+                              compute_s=float(np.mean(cs_)))
+    return res
