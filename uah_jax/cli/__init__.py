@@ -7,6 +7,9 @@ Commands:
 * ``uah-jax forecast SCENARIO [--out DIR] [--seed S] [--particles P] [--horizon H]``:
   Monte Carlo threat forecast; writes the diffusion sequence (paper Fig. 19), the no-fly
   zone boundaries (Fig. 20) and sampled particle tracks (:mod:`uah_jax.cli.forecast`).
+* ``uah-jax bench [--problems ...] [--algos ...] [--seeds N] [--evals E] [--out DIR]``:
+  the many-seed comparison study at an equal budget, resumable
+  (:mod:`uah_jax.cli.bench`).
 
 ``SCENARIO`` is a preset name (``map1``, ``map2``) or a scenario JSON file. A user error
 (a missing or invalid file, a bad option value, an unwritable output folder) prints one
@@ -23,13 +26,13 @@ from __future__ import annotations
 import argparse
 import sys
 
-from uah_jax.cli import forecast, show
+from uah_jax.cli import bench, forecast, show
 from uah_jax.cli._common import CliError, one_line
 
 __all__ = ["main", "build_parser", "COMMANDS"]
 
 #: The command modules, in the order ``uah-jax --help`` lists them.
-COMMANDS = (show, forecast)
+COMMANDS = (show, forecast, bench)
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -1,0 +1,204 @@
+"""The many-seed study (``uah_jax.study``, ``uah-jax bench``): files, statistics against
+SciPy, resume after a kill, and sharding over forced host devices."""
+
+import csv
+import json
+import os
+import signal
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import numpy as np
+import pytest
+from scipy import stats as sps
+
+from uah_jax import study
+
+ROOT = Path(__file__).resolve().parents[1]
+TINY = dict(seeds=4, evals=300, n_waypoints=3, dim=4)
+PROBLEMS = ["sphere", "map1"]
+ALGOS = ["abc", "cts-abc"]
+STAT_COLUMNS = ("problem", "algorithm", "success_rate", "median", "q25", "q75", "iqr", "mean",
+                "std", "best", "worst", "converged_median", "evals_median", "grads_median", "n")
+
+
+@pytest.fixture(scope="module")
+def tiny(tmp_path_factory):
+    out = tmp_path_factory.mktemp("study")
+    return study.run(PROBLEMS, ALGOS, out=out, progress=None, **TINY)
+
+
+def _rows(path):
+    with open(path) as f:
+        return list(csv.DictReader(f))
+
+
+def test_tiny_study_writes_every_file_and_row(tiny):
+    out = tiny.out
+    for name in ("summary.md", "summary.csv", "pairwise.csv", "results.json", "finals.png",
+                 "success.png", "convergence_sphere.png", "convergence_map1.png",
+                 "paths_map1.png"):
+        assert (out / name).stat().st_size > 0, name
+    rows = _rows(out / "summary.csv")
+    assert {(r["problem"], r["algorithm"]) for r in rows} == {
+        (p, a) for p in PROBLEMS for a in ALGOS}
+    for r in rows:
+        assert int(r["n"]) == TINY["seeds"]
+        assert float(r["evals_median"]) <= TINY["evals"]
+        assert (r["success_rate"] != "") == (r["problem"] == "map1")
+    md = (out / "summary.md").read_text()
+    assert "### sphere" in md and "### map1" in md and "| abc |" in md
+    assert not list(out.rglob("*.tmp")), "temporary files left behind"
+
+
+def test_statistics_equal_an_independent_scipy_computation(tiny):
+    """Median/IQR/mean/std and the Holm-corrected tests recomputed from the saved raw
+    finals with NumPy and SciPy directly."""
+    cells = Path(tiny.out) / "cells"
+    for problem in PROBLEMS:
+        finals = {}
+        for a in ALGOS:
+            stem = f"{problem}__{a}"
+            with np.load(cells / f"{stem}.npz") as z:
+                finals[a] = z["final"].astype(np.float64)
+            s = json.loads((cells / f"{stem}.json").read_text())["summary"]
+            x = finals[a]
+            q25, q50, q75 = np.percentile(x, [25, 50, 75])
+            np.testing.assert_allclose([s["median"], s["iqr"], s["mean"], s["std"], s["best"],
+                                        s["worst"]],
+                                       [q50, q75 - q25, x.mean(), x.std(ddof=1), x.min(),
+                                        x.max()], rtol=1e-12)
+        rows = [r for r in _rows(Path(tiny.out) / "pairwise.csv") if r["problem"] == problem]
+        assert len(rows) == 1  # two algorithms: one pair, so Holm leaves p unchanged
+        r = rows[0]
+        mw = sps.mannwhitneyu(finals[r["a"]], finals[r["b"]], alternative="two-sided")
+        np.testing.assert_allclose(float(r["mw_p"]), mw.pvalue, rtol=1e-12)
+        np.testing.assert_allclose(float(r["mw_p_holm"]), mw.pvalue, rtol=1e-12)
+        wx = sps.wilcoxon(finals[r["a"]], finals[r["b"]])
+        np.testing.assert_allclose(float(r["wilcoxon_p"]), wx.pvalue, rtol=1e-12)
+
+
+def test_success_rates_are_the_assessments_of_the_saved_paths(tiny):
+    """The success column is ``assess`` of each seed's best path, recomputed here."""
+    import jax
+    import jax.numpy as jnp
+
+    import uah_jax
+
+    problem = study.get_problem("map1", n_waypoints=TINY["n_waypoints"]).problem
+    for a in ALGOS:
+        with np.load(Path(tiny.out) / "cells" / f"map1__{a}.npz") as z:
+            best_x, success, final = z["best_x"], z["success"], z["final"]
+        again = jax.vmap(uah_jax.assess, in_axes=(None, 0))(problem, jnp.asarray(best_x))
+        np.testing.assert_array_equal(np.asarray(again.success), success)
+        np.testing.assert_allclose(np.asarray(again.cost), final, rtol=1e-5)
+
+
+def test_holm_against_a_hand_worked_case():
+    p = [0.01, 0.04, 0.03, 0.005, float("nan")]
+    # sorted: 0.005 (x4 = 0.02), 0.01 (x3 = 0.03), 0.03 (x2 = 0.06), 0.04 (x1 -> max 0.06)
+    np.testing.assert_allclose(study.holm(p)[:4], [0.03, 0.06, 0.06, 0.02])
+    assert np.isnan(study.holm(p)[4])
+
+
+def test_bad_names_raise_naming_them(tmp_path):
+    with pytest.raises(ValueError, match=r"unknown algorithm\(s\) \['pso'\]"):
+        study.run(["sphere"], ["pso"], out=tmp_path, progress=None, **TINY)
+    with pytest.raises(ValueError, match=r"unknown problem 'mapp1'"):
+        study.run(["mapp1"], ["abc"], out=tmp_path, progress=None, **TINY)
+
+
+def test_rerun_skips_finished_cells_and_gives_the_same_tables(tiny, tmp_path):
+    again = study.run(PROBLEMS, ALGOS, out=tiny.out, progress=None, pictures=False, **TINY)
+    for p in PROBLEMS:
+        for a in ALGOS:
+            np.testing.assert_array_equal(again.cells[p][a].arrays["final"],
+                                          tiny.cells[p][a].arrays["final"])
+            assert again.cells[p][a].summary == tiny.cells[p][a].summary
+
+
+RESUME = textwrap.dedent("""
+    import sys
+    from uah_jax import study
+    study.run({problems!r}, {algos!r}, out=sys.argv[1], pictures=False, **{tiny!r})
+""")
+
+
+def test_killed_run_resumes_to_the_same_tables(tiny, tmp_path):
+    """Kill the study right after its first cell; the rerun loads that cell, computes
+    the rest, and its statistics equal the uninterrupted run's; nothing half-written."""
+    out = tmp_path / "killed"
+    code = RESUME.format(problems=PROBLEMS, algos=ALGOS, tiny=TINY)
+    proc = subprocess.Popen([sys.executable, "-c", code, str(out)], stderr=subprocess.PIPE,
+                            text=True, cwd=ROOT)
+    try:
+        for line in proc.stderr:
+            if line.startswith("[1/") and "median" in line:
+                break
+        proc.send_signal(signal.SIGKILL)
+    finally:
+        proc.wait(timeout=60)
+    assert (out / "cells" / "sphere__abc.json").exists()
+    assert not (out / "summary.csv").exists()
+    assert not list(out.rglob("*.tmp"))
+    lines = []
+
+    class Capture:
+        def write(self, s):
+            lines.append(s)
+
+        def flush(self):
+            pass
+
+    study.run(PROBLEMS, ALGOS, out=out, pictures=False, progress=Capture(), **TINY)
+    assert any("sphere x abc: done before, loaded" in s for s in lines)
+    got = {(r["problem"], r["algorithm"]): r for r in _rows(out / "summary.csv")}
+    want = {(r["problem"], r["algorithm"]): r for r in _rows(tiny.out / "summary.csv")}
+    assert got.keys() == want.keys()
+    for k in want:
+        assert {c: got[k][c] for c in STAT_COLUMNS} == {c: want[k][c] for c in STAT_COLUMNS}
+    assert not list(out.rglob("*.tmp"))
+
+
+SHARDED = textwrap.dedent("""
+    import json, sys
+    import jax, numpy as np
+    from uah_jax import study
+    p = study.get_problem("rastrigin", dim=4)
+    keys = jax.random.split(jax.random.key(0), 5)   # 5 seeds: no device count divides it
+    out = {}
+    for algo in ("abc", "cts-abc-anchored"):
+        a = study.run_algorithm(algo, p, keys, 400)
+        b = study.run_algorithm(algo, p, keys, 400, devices="all")
+        out[algo] = [a.final.tolist(), b.final.tolist(), a.curve.tolist(), b.curve.tolist()]
+    print(json.dumps(dict(n=len(jax.devices()), out=out)))
+""")
+
+
+@pytest.mark.parametrize("n_devices", [2, 4])
+def test_sharded_over_forced_host_devices_agrees(n_devices):
+    env = dict(os.environ, XLA_FLAGS=f"--xla_force_host_platform_device_count={n_devices}")
+    res = subprocess.run([sys.executable, "-c", SHARDED], capture_output=True, text=True,
+                         env=env, cwd=ROOT, timeout=600)
+    assert res.returncode == 0, res.stderr[-2000:]
+    data = json.loads(res.stdout.strip().splitlines()[-1])
+    assert data["n"] == n_devices
+    for algo, (fa, fb, ca, cb) in data["out"].items():
+        np.testing.assert_allclose(fb, fa, rtol=1e-5, atol=1e-5, err_msg=algo)
+        np.testing.assert_allclose(cb, ca, rtol=1e-5, atol=1e-5, err_msg=algo)
+
+
+def test_cli_bench_user_errors_are_one_line(tmp_path):
+    for args, needle in ((["--algos", "pso"], "unknown algorithm"),
+                         (["--problems", "nope"], "unknown problem 'nope'"),
+                         (["--seeds", "0"], "--seeds must be >= 1"),
+                         (["--problems", str(tmp_path / "x.json")], "not found")):
+        res = subprocess.run([sys.executable, "-m", "uah_jax.cli", "bench", *args, "--out",
+                              str(tmp_path / "o")], capture_output=True, text=True, cwd=ROOT,
+                             timeout=120)
+        assert res.returncode == 2, res.stderr
+        lines = res.stderr.strip().splitlines()
+        assert len(lines) == 1 and lines[0].startswith("uah-jax: error:"), res.stderr
+        assert needle in lines[0]

@@ -1,0 +1,102 @@
+"""``uah-jax bench [--problems ...] [--algos ...] [--seeds N] [--evals E] [--out DIR]``:
+the many-seed comparison study.
+
+Runs every (problem, algorithm) cell with ``N`` seeds in one compiled batch at an equal
+budget of ``E`` evaluations per seed (:func:`uah_jax.study.run`), showing one progress line
+per cell, and writes into ``DIR`` the per-cell raw results (``cells/``), ``summary.md``,
+``summary.csv``, ``pairwise.csv`` (Mann-Whitney U and Wilcoxon signed-rank with Holm
+correction), ``results.json`` and the pictures (convergence bands, final-value box plots,
+success rates, the best path of each algorithm). Rerunning the same command skips the
+finished cells. ``--devices all`` shards each batch of seeds over the visible devices (on
+a CPU: ``XLA_FLAGS=--xla_force_host_platform_device_count=N``).
+"""
+
+from __future__ import annotations
+
+from uah_jax.cli._common import CliError, check_out_dir
+
+__all__ = ["add_parser", "run"]
+
+
+def add_parser(subparsers):
+    """Adds ``bench`` to an ``argparse`` subparsers object.
+
+    Args:
+        subparsers: the object returned by ``ArgumentParser.add_subparsers``.
+
+    Returns:
+        The new ``ArgumentParser``.
+    """
+    from uah_jax.study import DEFAULT_ALGORITHMS, DEFAULT_EVALS, DEFAULT_PROBLEMS, DEFAULT_SEEDS
+
+    p = subparsers.add_parser("bench", help="many-seed comparison study of the optimisers",
+                              description=__doc__.split("\n\n")[0].replace("``", ""))
+    p.add_argument("--problems", nargs="+", default=list(DEFAULT_PROBLEMS), metavar="P",
+                   help="problems: " + ", ".join(DEFAULT_PROBLEMS) + " or scenario .json "
+                   "files (default: all of those names)")
+    p.add_argument("--algos", nargs="+", default=list(DEFAULT_ALGORITHMS), metavar="A",
+                   help="algorithms: " + ", ".join(DEFAULT_ALGORITHMS) + " (default: all)")
+    p.add_argument("--seeds", type=int, default=DEFAULT_SEEDS,
+                   help=f"seeds per cell (default: {DEFAULT_SEEDS})")
+    p.add_argument("--evals", type=int, default=DEFAULT_EVALS,
+                   help=f"evaluations per seed (default: {DEFAULT_EVALS})")
+    p.add_argument("--seed", type=int, default=0, help="base PRNG seed (default: 0)")
+    p.add_argument("--n", type=int, default=20, help="waypoints of the path problems (20)")
+    p.add_argument("--dim", type=int, default=30, help="dimension of the test functions (30)")
+    p.add_argument("--devices", default=None,
+                   help="shard seeds over devices: 'all' or a number (default: one device)")
+    p.add_argument("--no-pictures", action="store_true", help="tables only")
+    p.add_argument("--out", default="uah_bench", help="output folder (default: uah_bench)")
+    return p
+
+
+def run(args) -> int:
+    """Runs ``bench`` for parsed ``args``.
+
+    Returns:
+        0 on success.
+
+    Raises:
+        CliError: an unknown problem or algorithm, a bad size, or an output folder that
+            cannot be written.
+    """
+    import os
+
+    from uah_jax import study
+
+    for name, v, lo in (("--seeds", args.seeds, 1), ("--evals", args.evals, 150),
+                        ("--n", args.n, 1), ("--dim", args.dim, 2)):
+        if v < lo:
+            raise CliError(f"{name} must be >= {lo} (got {v})")
+    known = set(study.DEFAULT_ALGORITHMS)
+    bad = [a for a in args.algos if a not in known]
+    if bad:
+        raise CliError(f"unknown algorithm(s) {bad}: use any of {list(study.DEFAULT_ALGORITHMS)}")
+    for p in args.problems:
+        if p.endswith(".json"):
+            if not os.path.isfile(p):
+                raise CliError(f"problem file {p!r} not found")
+        elif p not in study.DEFAULT_PROBLEMS:
+            raise CliError(f"unknown problem {p!r}: use any of {list(study.DEFAULT_PROBLEMS)} "
+                           "or a scenario .json file")
+    devices = args.devices
+    if devices is not None and devices != "all":
+        try:
+            devices = int(devices)
+        except ValueError:
+            raise CliError(f"--devices must be 'all' or a number (got {devices!r})") from None
+        import jax
+
+        if not 1 <= devices <= len(jax.devices()):
+            raise CliError(f"--devices must be in [1, {len(jax.devices())}] (got {devices})")
+    check_out_dir(args.out)
+    try:
+        result = study.run(args.problems, args.algos, seeds=args.seeds, evals=args.evals,
+                           out=args.out, seed=args.seed, n_waypoints=args.n, dim=args.dim,
+                           devices=devices, pictures=not args.no_pictures)
+    except (OSError, ValueError) as e:  # a scenario .json that does not load, say
+        raise CliError(str(e)) from None
+    print((result.out / "summary.md").read_text())
+    for f in result.files:
+        print(f"wrote {f}")
+    return 0

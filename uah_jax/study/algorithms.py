@@ -1,0 +1,342 @@
+"""The algorithms a study compares, behind one batched interface at an equal budget.
+
+Every algorithm runs a batch of seeds at a budget of ``evals`` exact objective
+evaluations and returns a :class:`Batch`: per seed the final (best) value, the best
+point, the best-so-far curve against evaluations, the evaluations and gradient calls
+spent, and the iterations to converge (the paper's Tables 5-6).
+
+* every registry entry of :data:`uah_jax.optim.ALGORITHMS` with its defaults (the
+  paper's SN = 50 and Table 4's ``limit`` = 5), ``max_evals=evals`` (exact);
+* ``planner``: :func:`uah_jax.plan_paths` (path problems only), when it exists;
+* peers a user would pick instead, from the optional ``bench`` extra, skipped with a
+  note when absent: ``evosax-cmaes``, ``evosax-de``, ``evosax-pso`` (population 50,
+  ``evals // 50`` generations, searching the box-normalised cube with candidates
+  clipped into it) and ``pygmo-abc`` (pygmo's C++ ``bee_colony``, test functions only,
+  one seed at a time in Python).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import functools
+import os
+import sys
+import time
+from collections.abc import Callable, Sequence
+from typing import Any, NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+__all__ = ["Batch", "run_algorithm", "available", "PEERS", "DEFAULT_ALGORITHMS", "SN"]
+
+#: Colony / population size of every algorithm (Table 4).
+SN = 50
+#: Peers from the ``bench`` extra.
+PEERS = ("evosax-cmaes", "evosax-de", "evosax-pso", "pygmo-abc")
+#: Annealed surrogate temperature of the ``+refine`` entries on path problems.
+TEMPERATURE = (1.0, 0.01)
+
+
+def _registry() -> tuple[str, ...]:
+    from uah_jax import optim
+
+    return tuple(optim.ALGORITHMS)
+
+
+DEFAULT_ALGORITHMS = _registry() + ("planner",) + PEERS
+
+
+class Batch(NamedTuple):
+    """The seeds of one (problem, algorithm) cell, NumPy arrays with a leading ``[N]``.
+
+    Attributes:
+        final: ``[N]`` best exact objective value found.
+        best_x: ``[N, D]`` where.
+        curve: ``[N, G]`` best-so-far at each evaluation count of ``grid``.
+        grid: ``[G]`` evaluation counts of the curve.
+        n_evals: ``[N]`` exact evaluations spent.
+        n_grads: ``[N]`` gradient calls of the surrogate.
+        converged_at: ``[N]`` iterations to converge (first iteration whose
+            best-so-far is within ``rtol = 1e-3`` of the final value).
+        seconds: wall time of the whole batch after compilation, s.
+        compile_seconds: wall time of the first (compiling) call minus ``seconds``.
+    """
+
+    final: np.ndarray
+    best_x: np.ndarray
+    curve: np.ndarray
+    grid: np.ndarray
+    n_evals: np.ndarray
+    n_grads: np.ndarray
+    converged_at: np.ndarray
+    seconds: float
+    compile_seconds: float
+
+
+def available(name: str, problem) -> str | None:
+    """``None`` if algorithm ``name`` can run on ``problem``, else the reason it is skipped."""
+    if name in _registry():
+        return None
+    if name == "planner":
+        import uah_jax
+
+        if not problem.is_path:
+            return "the planner plans paths only"
+        if not hasattr(uah_jax, "plan_paths"):
+            return "uah_jax.plan_paths is not available in this version"
+        return None
+    if name.startswith("evosax-"):
+        try:
+            import evosax  # noqa: F401
+        except ImportError:
+            return "evosax is not installed (pip install -e '.[bench]')"
+        return None
+    if name == "pygmo-abc":
+        if problem.is_path:
+            return "pygmo runs on the test functions only (its Python callback is per point)"
+        try:
+            import pygmo  # noqa: F401
+        except ImportError:
+            return "pygmo is not installed (pip install -e '.[bench]')"
+        return None
+    raise ValueError(f"unknown algorithm {name!r}; known: {list(DEFAULT_ALGORITHMS)}")
+
+
+def eval_grid(evals: int, points: int = 60) -> np.ndarray:
+    """``points`` evaluation counts from SN to ``evals`` (the curves' common x axis)."""
+    return np.unique(np.linspace(SN, evals, points).round().astype(np.int64))
+
+
+def on_grid(counts: np.ndarray, values: np.ndarray, grid: np.ndarray) -> np.ndarray:
+    """Best-so-far ``values [N, T]`` at cumulative evaluation ``counts [N, T]`` read at
+    each ``grid`` count (the last value at or before it; the first value before any)."""
+    counts = np.asarray(counts)
+    values = np.minimum.accumulate(np.asarray(values, np.float64), axis=-1)
+    out = np.empty((values.shape[0], grid.shape[0]))
+    for i in range(values.shape[0]):
+        idx = np.searchsorted(counts[i], grid, side="right") - 1
+        out[i] = values[i, np.clip(idx, 0, None)]
+    return out
+
+
+def _timed_twice(fn: Callable) -> tuple[Any, float, float]:
+    """Runs ``fn`` twice (compile, then measure): ``(result, seconds, compile_seconds)``."""
+    t0 = time.perf_counter()
+    jax.block_until_ready(fn())
+    first = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    out = jax.block_until_ready(fn())
+    sec = time.perf_counter() - t0
+    return out, sec, max(first - sec, 0.0)
+
+
+def run_algorithm(name: str, problem, keys, evals: int, *, devices=None,
+                  chunk_size: int | None = None) -> Batch:
+    """Runs algorithm ``name`` on ``problem`` for every key at a budget of ``evals``.
+
+    Args:
+        name: a registry entry, ``"planner"`` or a peer (:data:`PEERS`).
+        problem: a :class:`~uah_jax.study.problems.StudyProblem`.
+        keys: ``[N]`` typed PRNG keys (one per seed; the same keys for every algorithm,
+            so seeds pair across algorithms).
+        evals: the evaluation budget per seed.
+        devices: passed to :func:`uah_jax.optim.solve_many` (shard the seeds).
+        chunk_size: passed to :func:`uah_jax.optim.solve_many`.
+
+    Raises:
+        ValueError: an unknown name, or one that cannot run on ``problem``
+            (:func:`available` says why).
+    """
+    why = available(name, problem)
+    if why is not None:
+        raise ValueError(f"{name} cannot run on {problem.name}: {why}")
+    if name in _registry():
+        return _run_registry(name, problem, keys, evals, devices, chunk_size)
+    if name == "planner":
+        return _run_planner(problem, keys, evals)
+    if name.startswith("evosax-"):
+        return _run_evosax(name, problem, keys, evals)
+    return _run_pygmo(problem, keys, evals)
+
+
+def _run_registry(name, problem, keys, evals, devices, chunk_size) -> Batch:
+    from uah_jax import optim
+
+    cfg = dict(colony_size=SN, max_evals=int(evals))
+    if name.endswith("+refine") and problem.smooth is not None:
+        cfg.update(smooth=problem.smooth, temperature=TEMPERATURE)
+    fn = functools.partial(optim.solve_many, name, keys, problem.objective, problem.lower,
+                           problem.upper, data=problem.data, devices=devices,
+                           chunk_size=chunk_size, **cfg)
+    r, sec, comp = _timed_twice(fn)
+    counts = np.asarray(r.info.n_evals)
+    steps = r.history.shape[1] - counts.shape[1]
+    if steps:  # refinement: one exact evaluation per step after the colony
+        counts = np.concatenate([counts, counts[:, -1:] + np.arange(1, steps + 1)], axis=1)
+    grid = eval_grid(evals)
+    return Batch(np.asarray(r.best_f, np.float64), np.asarray(r.best_x),
+                 on_grid(counts, np.asarray(r.history), grid), grid,
+                 np.asarray(r.n_evals), np.asarray(r.n_grads),
+                 np.asarray(r.converged_at), sec, comp)
+
+
+def _run_planner(problem, keys, evals) -> Batch:
+    import uah_jax
+
+    fn = functools.partial(uah_jax.plan_paths, keys, problem.problem, max_evals=int(evals))
+    r, sec, comp = _timed_twice(fn)
+    hist = np.asarray(r.history)
+    n_evals = np.asarray(r.n_evals)
+    counts = np.linspace(0, 1, hist.shape[1])[None, :] * n_evals[:, None]
+    grid = eval_grid(evals)
+    conv = getattr(r, "converged_at", None)
+    if conv is None:
+        from uah_jax.optim import converged_at
+
+        conv = converged_at(hist)
+    return Batch(np.asarray(r.f if hasattr(r, "f") else r.best_f, np.float64),
+                 np.asarray(r.E if hasattr(r, "E") else r.best_x),
+                 on_grid(counts, hist, grid), grid, n_evals,
+                 np.asarray(getattr(r, "n_grads", np.zeros_like(n_evals))),
+                 np.asarray(conv), sec, comp)
+
+
+# ------------------------------------------------------------------------------ evosax
+
+
+def _evosax_strategy(name: str, dim: int):
+    from evosax.algorithms import CMA_ES, PSO, DifferentialEvolution
+
+    cls = {"evosax-cmaes": CMA_ES, "evosax-de": DifferentialEvolution, "evosax-pso": PSO}[name]
+    return cls(population_size=SN, solution=jnp.zeros(dim))
+
+
+@functools.partial(jax.jit, static_argnames=("name", "objective", "gens"))
+def _evosax_batch(keys, lower, upper, data, *, name, objective, gens):
+    dim = lower.shape[0]
+    es = _evosax_strategy(name, dim)
+    params = es.default_params
+    width = upper - lower
+
+    def f_of(u):
+        x = lower + jnp.clip(u, 0.0, 1.0) * width
+        f = jax.vmap(objective, in_axes=(0, None))(x, data)
+        return jnp.where(jnp.isfinite(f), f, jnp.inf)
+
+    def one(key):
+        k_init, k_run = jax.random.split(key)
+        if name == "evosax-cmaes":
+            params_ = params.replace(std_init=0.3)
+            state = es.init(k_init, jnp.full((dim,), 0.5), params_)
+            best0 = jnp.inf
+            n0 = 0
+        else:
+            params_ = params
+            pop = jax.random.uniform(k_init, (SN, dim))
+            fit = f_of(pop)
+            state = es.init(k_init, pop, fit, params_)
+            best0 = jnp.min(fit)
+            n0 = SN
+
+        def body(carry, k):
+            state, best = carry
+            k_ask, k_tell = jax.random.split(k)
+            u, state = es.ask(k_ask, state, params_)
+            u = jnp.clip(u, 0.0, 1.0)
+            fit = f_of(u)
+            state, _ = es.tell(k_tell, u, fit, state, params_)
+            i = jnp.argmin(fit)
+            better = fit[i] < best[0]
+            best = (jnp.where(better, fit[i], best[0]),
+                    jnp.where(better, lower + u[i] * width, best[1]))
+            return (state, best), best[0]
+
+        init_best = (jnp.asarray(best0, lower.dtype), lower + 0.5 * width)
+        (_, best), hist = jax.lax.scan(body, (state, init_best), jax.random.split(k_run, gens))
+        return best[0], best[1], hist, n0
+
+    f, x, hist, n0 = jax.vmap(one)(keys)
+    return f, x, hist, n0
+
+
+def _run_evosax(name, problem, keys, evals) -> Batch:
+    gens_budget = int(evals) - (0 if name == "evosax-cmaes" else SN)
+    gens = max(1, gens_budget // SN)
+    fn = functools.partial(_evosax_batch, keys, problem.lower, problem.upper, problem.data,
+                           name=name, objective=problem.objective, gens=gens)
+    (f, x, hist, n0), sec, comp = _timed_twice(fn)
+    n0 = np.asarray(n0)
+    counts = n0[:, None] + SN * np.arange(1, gens + 1)[None, :]
+    grid = eval_grid(evals)
+    hist = np.asarray(hist, np.float64)
+    from uah_jax.optim import converged_at
+
+    return Batch(np.asarray(f, np.float64), np.asarray(x), on_grid(counts, hist, grid), grid,
+                 counts[:, -1], np.zeros(len(n0), np.int64),
+                 np.asarray(converged_at(np.asarray(hist))), sec, comp)
+
+
+# ------------------------------------------------------------------------------- pygmo
+
+
+@contextlib.contextmanager
+def _quiet_stdout():
+    """Silences the process's stdout (C++ code prints there: pygmo's verbose log)."""
+    sys.stdout.flush()
+    saved = os.dup(1)
+    with open(os.devnull, "w") as null:
+        os.dup2(null.fileno(), 1)
+        try:
+            yield
+        finally:
+            sys.stdout.flush()
+            os.dup2(saved, 1)
+            os.close(saved)
+
+
+class _PygmoUDP:
+    """A pygmo user-defined problem around a jitted single-point objective."""
+
+    def __init__(self, fn, lower, upper):
+        self._fn, self._lo, self._hi = fn, lower, upper
+
+    def fitness(self, x):
+        return [float(self._fn(x))]
+
+    def get_bounds(self):
+        return (self._lo.tolist(), self._hi.tolist())
+
+
+def _run_pygmo(problem, keys: Sequence, evals) -> Batch:
+    import pygmo as pg
+
+    from uah_jax.optim import converged_at, n_iter_for
+
+    single = jax.jit(lambda x: problem.objective(x, problem.data))
+    lo, hi = np.asarray(problem.lower, np.float64), np.asarray(problem.upper, np.float64)
+    single(jnp.asarray(0.5 * (lo + hi), jnp.float32))  # compile
+    gens = n_iter_for(SN, None, int(evals))
+    seeds = np.asarray(jax.random.key_data(keys))[:, -1].astype(np.int64) % (2**31)
+    finals, xs, hists, fevals = [], [], [], []
+    t0 = time.perf_counter()
+    for s in seeds:
+        prob = pg.problem(_PygmoUDP(lambda x: single(jnp.asarray(x, jnp.float32)), lo, hi))
+        algo = pg.algorithm(pg.bee_colony(gen=gens, limit=5, seed=int(s)))
+        algo.set_verbosity(1)  # one log line per generation, for the curve
+        with _quiet_stdout():
+            pop = algo.evolve(pg.population(prob, size=SN, seed=int(s)))
+        finals.append(float(pop.champion_f[0]))
+        xs.append(np.asarray(pop.champion_x))
+        log = algo.extract(pg.bee_colony).get_log()  # (gen, fevals, best, current best)
+        hists.append(([row[1] for row in log], [row[2] for row in log]))
+        fevals.append(int(pop.problem.get_fevals()))
+    sec = time.perf_counter() - t0
+    width = max(len(h[0]) for h in hists)
+    counts = np.array([np.pad(h[0], (0, width - len(h[0])), mode="edge") for h in hists])
+    vals = np.array([np.pad(h[1], (0, width - len(h[1])), mode="edge") for h in hists])
+    grid = eval_grid(evals)
+    return Batch(np.asarray(finals), np.stack(xs), on_grid(counts, vals, grid), grid,
+                 np.asarray(fevals), np.zeros(len(seeds), np.int64),
+                 np.asarray(converged_at(vals)), sec, 0.0)
