@@ -1,6 +1,6 @@
 """uah_jax: ground-threat-prediction path planning for an unmanned autonomous helicopter."""
 
-from uah_jax import geo, optim, plot, scenarios, testfns
+from uah_jax import geo, mission, optim, plot, scenarios, testfns
 from uah_jax.cost import (
     CostTerms,
     Problem,
@@ -15,6 +15,7 @@ from uah_jax.cost import (
     straight_line,
 )
 from uah_jax.geo import Geo, export
+from uah_jax.mission import Mission, evaluate_plans, fly
 from uah_jax.plan import Assessment, assess
 from uah_jax.scenario import (
     CostParams,
@@ -51,5 +52,6 @@ __all__ = [
     "smooth_cost_terms", "smooth_path_cost", "path_objective", "smooth_path_objective",
     "straight_line",
     "Assessment", "assess",
+    "mission", "fly", "Mission", "evaluate_plans",
     "geo", "Geo", "export", "NoFlyZone", "PolygonField", "StackedField", "scenario_field",
 ]

@@ -7,6 +7,9 @@ Commands:
 * ``uah-jax forecast SCENARIO [--out DIR] [--seed S] [--particles P] [--horizon H]``:
   Monte Carlo threat forecast; writes the diffusion sequence (paper Fig. 19), the no-fly
   zone boundaries (Fig. 20) and sampled particle tracks (:mod:`uah_jax.cli.forecast`).
+* ``uah-jax plan SCENARIO [--algo NAME] [--strategy S] [--seed N] [--worlds N] [--out DIR]``:
+  fly a mission with the predict-plan-warn-replan loop; prints the Table 5/6 summary and
+  the exposure, writes the mission record and its pictures (:mod:`uah_jax.cli.plan`).
 * ``uah-jax bench [--problems ...] [--algos ...] [--seeds N] [--evals E] [--out DIR]``:
   the many-seed comparison study at an equal budget, resumable
   (:mod:`uah_jax.cli.bench`).
@@ -26,13 +29,13 @@ from __future__ import annotations
 import argparse
 import sys
 
-from uah_jax.cli import bench, forecast, show
+from uah_jax.cli import bench, forecast, plan, show
 from uah_jax.cli._common import CliError, one_line
 
 __all__ = ["main", "build_parser", "COMMANDS"]
 
 #: The command modules, in the order ``uah-jax --help`` lists them.
-COMMANDS = (show, forecast, bench)
+COMMANDS = (show, forecast, plan, bench)
 
 
 def build_parser() -> argparse.ArgumentParser:

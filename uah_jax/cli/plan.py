@@ -1,0 +1,155 @@
+"""``uah-jax plan SCENARIO [--algo NAME] [--strategy S] [--seed N] [--worlds N] [--out DIR]``:
+fly one mission with the predict–plan–warn–replan loop and write its record and pictures.
+
+Flies the scenario once (:func:`uah_jax.fly`, the paper's Fig. 2; ``docs/model.md``,
+replanning driver) with a progress line on stderr (step, simulated time, replans so far),
+then prints the paper's Table 5/6 summary (:meth:`~uah_jax.Mission.table`), the
+assessment of every plan and the mission's true exposure, and writes into ``--out``
+(default ``./uah_out/``): ``mission.json`` + ``mission.npz`` (the record, loadable with
+:meth:`uah_jax.Mission.load`), ``<name>_mission3d.png`` (Figs. 22/27),
+``<name>_replanning.png`` (Figs. 21/26) and ``<name>_convergence.png`` (Figs. 23/28).
+With ``--worlds N`` (> 0) it then compares the four strategies on the same true worlds
+(replanning strategies over N worlds, fixed plans over max(N, 1000)), prints their
+exposure and writes ``strategies.json`` and ``<name>_exposure.png``. Ctrl-C stops the
+flight and still writes a valid record of what was flown (exit status 130).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import sys
+import time
+
+import jax
+import numpy as np
+
+from uah_jax import optim
+from uah_jax.cli._common import CliError, check_out_dir, load_scenario
+from uah_jax.mission import STRATEGIES, compare_strategies, fly, optim_planner, world_keys
+from uah_jax.mission.record import _atomic
+
+__all__ = ["add_parser", "run"]
+
+#: The planner's budget in the CLI (per plan).
+PLANNER_OPTIONS = dict(colony_size=30, max_iter=100)
+
+
+def add_parser(subparsers):
+    """Adds ``plan`` to an ``argparse`` subparsers object.
+
+    Args:
+        subparsers: the object returned by ``ArgumentParser.add_subparsers``.
+
+    Returns:
+        The new ``ArgumentParser``.
+    """
+    p = subparsers.add_parser("plan", help="fly a mission (predict, plan, warn, replan)",
+                              description=__doc__.split("\n\n")[0].replace("``", ""))
+    p.add_argument("scenario", help="map1, map2 or a scenario .json file")
+    p.add_argument("--algo", default="cts-abc-anchored",
+                   help=f"optimiser, one of {sorted(optim.ALGORITHMS)} "
+                   "(default: cts-abc-anchored)")
+    p.add_argument("--strategy", default="replan",
+                   help=f"one of {list(STRATEGIES)} (default: replan)")
+    p.add_argument("--seed", type=int, default=0, help="seed of plans and world (default: 0)")
+    p.add_argument("--worlds", type=int, default=0,
+                   help="compare the four strategies over this many true worlds "
+                   "(default: 0, no comparison)")
+    p.add_argument("--out", default="uah_out", help="output folder (default: uah_out)")
+    return p
+
+
+def _progress(step, t, n_replans):
+    sys.stderr.write(f"\rflying: step {step:4d}  t = {t * 60:6.1f} min  replans {n_replans:3d}")
+    sys.stderr.flush()
+
+
+def run(args) -> int:
+    """Runs ``plan`` for parsed ``args``.
+
+    Returns:
+        0 on success, 130 when interrupted (the record of what was flown is written).
+
+    Raises:
+        CliError: an unknown algorithm or strategy, a bad ``--worlds``, a scenario that
+            cannot be loaded or has no threats, or an output folder that cannot be written.
+    """
+    if args.algo not in optim.ALGORITHMS:
+        raise CliError(f"unknown algorithm {args.algo!r}: use one of {sorted(optim.ALGORITHMS)}")
+    if args.strategy not in STRATEGIES:
+        raise CliError(f"unknown strategy {args.strategy!r}: use one of {list(STRATEGIES)}")
+    if args.worlds < 0:
+        raise CliError(f"--worlds must be >= 0 (got {args.worlds})")
+    scenario = load_scenario(args.scenario)
+    if not scenario.threats:
+        raise CliError(f"scenario {scenario.name!r} has no threats to fly against")
+    out = check_out_dir(args.out)
+    planner = optim_planner(args.algo, **PLANNER_OPTIONS)
+    key = jax.random.key(args.seed)
+    wk = world_keys(args.seed, max(args.worlds, 1))[0]
+    t0 = time.perf_counter()
+    mission = fly(key, scenario, strategy=args.strategy, planner=planner, world_key=wk,
+                  progress=_progress)
+    sys.stderr.write("\n")
+    try:
+        mission.save(out)
+    except OSError as e:
+        raise CliError(f"cannot write the mission record to {out!r}: {e.strerror or e}") from None
+    interrupted = mission.status == "interrupted"
+    try:
+        print(f"scenario {scenario.name}: strategy {args.strategy}, algorithm {args.algo}, "
+              f"seed {args.seed}: {mission.status} in {time.perf_counter() - t0:.1f} s "
+              "(compilation included)")
+        print(mission.table())
+        print()
+        print(mission.assessment_table())
+        print()
+        print(mission.summary())
+        print(f"wrote {os.path.join(out, 'mission.json')} and mission.npz")
+        if interrupted:
+            return 130
+        from uah_jax.plot.mission import mission_figures
+
+        heights = np.asarray(scenario.heights())
+        try:
+            for p in mission_figures(mission, heights, out):
+                print(f"wrote {p}")
+        except OSError as e:
+            raise CliError(f"cannot write the pictures to {out!r}: {e.strerror or e}") from None
+        if args.worlds > 0:
+            sys.stderr.write("comparing the strategies ...\n")
+            cmp = compare_strategies(
+                key, scenario, worlds=args.worlds, fixed_worlds=max(args.worlds, 1000),
+                seed=args.seed, planner=planner,
+                progress=lambda s, i, n: (sys.stderr.write(f"\r{s}: world {i}/{n}"),
+                                          sys.stderr.flush()))
+            sys.stderr.write("\n")
+            print(format_comparison(cmp))
+            path = os.path.join(out, "strategies.json")
+            _atomic(path, lambda fh: fh.write(json.dumps(cmp, indent=1).encode()))
+            print(f"wrote {path}")
+            from uah_jax.plot._style import pyplot, save_figure
+            from uah_jax.plot.mission import plot_exposure
+
+            fig = plot_exposure(cmp, title=scenario.name)
+            try:
+                png = os.path.join(out, f"{scenario.name}_exposure.png")
+                print(f"wrote {save_figure(fig, png)}")
+            finally:
+                pyplot().close(fig)
+    except KeyboardInterrupt:
+        sys.stderr.write("\ninterrupted; the mission record is complete up to here\n")
+        return 130
+    return 0
+
+
+def format_comparison(cmp: dict) -> str:
+    """The strategies' exposure as a table."""
+    lines = [f"{'strategy':<15}{'worlds':>7}{'exposure min':>14}{'exposed km':>12}"
+             f"{'frac exposed':>14}{'length km':>11}{'compute s':>11}"]
+    for s, r in cmp.items():
+        lines.append(f"{s:<15}{r['worlds']:>7d}{r['mean_time_min']:>14.2f}"
+                     f"{r['mean_distance_km']:>12.2f}{r['frac_exposed']:>14.2f}"
+                     f"{r['path_length_km']:>11.1f}{r['compute_s']:>11.2f}")
+    return "\n".join(lines)
