@@ -12,10 +12,7 @@ vectorised over its points), in the same run. Prints a table, writes JSON.
 from __future__ import annotations
 
 import argparse
-import json
 import os
-import platform
-import statistics
 import time
 
 import jax
@@ -23,22 +20,13 @@ import jax.numpy as jnp
 import numpy as np
 
 import uah_jax
+from uah_jax.study.timing import machine, timed, write_json
 
 
 def _time(fn, repeats, min_time=0.2):
     """Median seconds per call over ``repeats`` rounds of >= ``min_time`` each."""
-    fn()  # warm
-    per = []
-    for _ in range(repeats):
-        k, t0 = 0, time.perf_counter()
-        while True:
-            fn()
-            k += 1
-            dt = time.perf_counter() - t0
-            if dt >= min_time:
-                break
-        per.append(dt / k)
-    return statistics.median(per), per
+    t = timed(fn, repeats=repeats, warmup=1, min_time=min_time)
+    return t.median, t.runs
 
 
 def numpy_cost(scenario, problem, E):
@@ -135,9 +123,8 @@ def main():
                                                   "bench_cost.json"))
     args = ap.parse_args()
     repeats = 3 if args.quick else args.repeats
-    results = dict(machine=dict(platform=platform.platform(), cpus=os.cpu_count(),
-                                jax=jax.__version__, backend=jax.default_backend()),
-                   repeats=repeats, maps={})
+    results = dict(machine=dict(machine(), backend=jax.default_backend()), repeats=repeats,
+                   maps={})
     for name in ("map1", "map2"):
         results["maps"][name] = r = bench_map(name, repeats, args.quick)
         print(f"\n{name}: {r['threats']} static threats, n = 20, "
@@ -153,9 +140,7 @@ def main():
                   f"{row['evals_per_s']:>14,.0f}")
         print(f"  batched / NumPy loop: {r['speedup_vs_numpy']:.0f}x "
               f"(NumPy agrees to {r['numpy_agreement_max_rel']:.1e} relative)")
-    os.makedirs(os.path.dirname(args.out), exist_ok=True)
-    with open(args.out, "w") as fh:
-        json.dump(results, fh, indent=2)
+    write_json(args.out, results)
     print(f"\nwrote {args.out}")
 
 

@@ -22,9 +22,7 @@ Results go to ``benchmarks/results/bench_forecast.json``.
 from __future__ import annotations
 
 import argparse
-import json
 import os
-import platform
 import resource
 import statistics
 import time
@@ -34,6 +32,8 @@ import jax.numpy as jnp
 import numpy as np
 
 import uah_jax
+from uah_jax.study.timing import machine, write_json
+from uah_jax.study.timing import timed as _timed
 from uah_jax.threats import _forecast as fmod
 from uah_jax.threats.diffusion import diffuse
 from uah_jax.threats.distance import zone_distance_table
@@ -44,16 +44,10 @@ RESULTS = os.path.join(os.path.dirname(__file__), "results", "bench_forecast.jso
 
 
 def timed(fn, *args, reps=5):
-    """(compile+first run s, median run s) of ``fn(*args)`` (blocking)."""
-    t = time.perf_counter()
-    jax.block_until_ready(fn(*args))
-    first = time.perf_counter() - t
-    runs = []
-    for _ in range(reps):
-        t = time.perf_counter()
-        jax.block_until_ready(fn(*args))
-        runs.append(time.perf_counter() - t)
-    return first, statistics.median(runs)
+    """(compile+first run s, median run s) of ``fn(*args)`` (blocking), with the shared
+    :func:`uah_jax.study.timing.timed`."""
+    t = _timed(fn, *args, repeats=reps, warmup=1)
+    return t.first, t.median
 
 
 def forecast_timing(scenario, reps, **options):
@@ -148,9 +142,7 @@ def main(argv=None):
     ap.add_argument("--quick", action="store_true", help="fewer repetitions and sizes")
     args = ap.parse_args(argv)
     reps = 3 if args.quick else 7
-    res = {"machine": {"platform": platform.platform(), "cpus": os.cpu_count(),
-                       "jax": jax.__version__, "device": str(jax.devices()[0])},
-           "quick": args.quick}
+    res = {"machine": machine(), "quick": args.quick}
 
     print("== forecast at the defaults (512 particles, 2 min slices, 1.5 x flight) ==")
     res["forecast"] = {}
@@ -232,9 +224,7 @@ def main(argv=None):
 
     res["peak_rss_mib"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     print(f"\npeak RSS {res['peak_rss_mib']:.0f} MiB")
-    os.makedirs(os.path.dirname(RESULTS), exist_ok=True)
-    with open(RESULTS, "w", encoding="utf-8") as fh:
-        json.dump(res, fh, indent=2)
+    write_json(RESULTS, res)
     print(f"wrote {RESULTS}")
 
 

@@ -22,8 +22,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
-import platform
 import statistics
 import time
 from pathlib import Path
@@ -34,6 +32,8 @@ import numpy as np
 
 import uah_jax
 from uah_jax import optim, testfns
+from uah_jax.study.timing import machine, quantiles, write_json
+from uah_jax.study.timing import timed as _timed
 
 RESULTS = Path(__file__).parent / "results" / "bench_optim.json"
 SN, ITERS, N_WAYPOINTS = 50, 200, 20
@@ -46,20 +46,11 @@ map_smooth = uah_jax.smooth_path_objective
 
 
 def timed(repeats, fn, *args, **kwargs):
-    """Median wall time (s) of ``fn(*args, **kwargs)`` over ``repeats`` runs (blocked)."""
-    ts = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        jax.block_until_ready(fn(*args, **kwargs))
-        ts.append(time.perf_counter() - t0)
-    return statistics.median(ts), ts
-
-
-def quantiles(x):
-    x = np.asarray(x, dtype=float)
-    q25, q50, q75 = np.percentile(x, [25, 50, 75])
-    return dict(median=float(q50), q25=float(q25), q75=float(q75), iqr=float(q75 - q25),
-                min=float(x.min()), max=float(x.max()), mean=float(x.mean()))
+    """Median wall time (s) of ``fn(*args, **kwargs)`` over ``repeats`` runs (blocked), and
+    the runs (the shared :func:`uah_jax.study.timing.timed`, no warm-up here: callers
+    compile first)."""
+    t = _timed(fn, *args, repeats=repeats, warmup=0, **kwargs)
+    return t.median, t.runs
 
 
 # ---------------------------------------------------------------------------- Map 1
@@ -323,8 +314,7 @@ def main():
     ap.add_argument("--out", type=Path, default=RESULTS)
     args = ap.parse_args()
     res = dict(
-        machine=dict(platform=platform.platform(), cpus=os.cpu_count(),
-                     jax=jax.__version__, devices=[str(d) for d in jax.devices()]),
+        machine=machine(),
         quick=args.quick,
     )
     print("Map 1 (static threats):", flush=True)
@@ -336,8 +326,7 @@ def main():
         res["pygmo"] = bench_pygmo(args.quick)
     res["targets"] = targets(res)
     print(json.dumps(res["targets"], indent=1))
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(json.dumps(res, indent=1))
+    write_json(args.out, res)
     print(f"wrote {args.out}")
 
 

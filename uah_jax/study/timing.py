@@ -39,7 +39,8 @@ class Timing(NamedTuple):
     value: Any
 
 
-def timed(fn: Callable, *args, repeats: int = 5, warmup: int = 1, **kwargs) -> Timing:
+def timed(fn: Callable, *args, repeats: int = 5, warmup: int = 1, min_time: float = 0.0,
+          **kwargs) -> Timing:
     """Median wall time of ``fn(*args, **kwargs)``, blocked until its arrays are ready.
 
     Args:
@@ -48,9 +49,11 @@ def timed(fn: Callable, *args, repeats: int = 5, warmup: int = 1, **kwargs) -> T
         repeats: timed runs (>= 1).
         warmup: untimed runs first (compilation); the first one's time is kept as
             :attr:`Timing.first`.
+        min_time: each timed run repeats the call until this many seconds have passed
+            and records the time per call (for calls too short to time one by one).
 
     Returns:
-        :class:`Timing`.
+        :class:`Timing` (times per call).
     """
     import jax
 
@@ -65,9 +68,14 @@ def timed(fn: Callable, *args, repeats: int = 5, warmup: int = 1, **kwargs) -> T
             first = time.perf_counter() - t0
     runs = []
     for _ in range(repeats):
-        t0 = time.perf_counter()
-        value = jax.block_until_ready(fn(*args, **kwargs))
-        runs.append(time.perf_counter() - t0)
+        calls, t0 = 0, time.perf_counter()
+        while True:
+            value = jax.block_until_ready(fn(*args, **kwargs))
+            calls += 1
+            dt = time.perf_counter() - t0
+            if dt >= min_time:
+                break
+        runs.append(dt / calls)
     return Timing(statistics.median(runs), runs, first, value)
 
 
