@@ -1,4 +1,4 @@
-"""A validated, JSON-serialisable description of one planning problem (SPEC §2, §8).
+"""A validated, JSON-serialisable description of one planning problem (docs/model.md §2 and §8).
 
 A :class:`Scenario` is plain frozen Python data (hashable, never traced): the map box,
 start and target, the terrain *spec* (how to build or load the height map), the ground
@@ -7,7 +7,7 @@ parameters of Table 3. Everything is checked when the object is built, with an e
 that names the field and shows the bad value. :meth:`Scenario.to_json` and
 :meth:`Scenario.from_json` round-trip exactly (no pickle, no eval).
 
-Units (SPEC §1): x, y in km; z in m; speeds in km/h; angles in degrees at this boundary.
+Units (docs/model.md §1): x, y in km; z in m; speeds in km/h; angles in degrees at this boundary.
 """
 
 from __future__ import annotations
@@ -68,7 +68,7 @@ class Threat:
         kind: ``"radar"``, ``"missile"`` or ``"gun"`` (cost eqs. 25, 26, 27).
         x, y: initial position, km. Its altitude is the terrain height there.
         heading_deg: initial heading, degrees counter-clockwise from +x; a multiple of
-            45 (the motion model's 8 compass directions, SPEC §3).
+            45 (the motion model's 8 compass directions, docs/model.md §3.1).
         speed_kmh: initial speed, km/h; ``None`` means the type's mean speed (Table 3).
         intention: 1 (towards a destination) or 2 (evading), Table 1.
         radius_km: maximum action distance R_max, km (Table 2).
@@ -153,7 +153,7 @@ class NoFlyZone:
 
 @dataclass(frozen=True)
 class UAHParams:
-    """The helicopter (SPEC §8 defaults where the paper is silent).
+    """The helicopter (docs/model.md §8.3 defaults where the paper is silent).
 
     Attributes:
         speed_kmh: constant cruise speed v, km/h (eq. 32 uses it in m/s).
@@ -227,7 +227,7 @@ class CostParams:
 
 @dataclass(frozen=True)
 class MotionParams:
-    """Motion-model parameters of one threat type (Table 3; SPEC §3).
+    """Motion-model parameters of one threat type (Table 3; docs/model.md §3.2 and §8.4).
 
     Attributes:
         c1, c2: intention impact factors Pi_i for intentions 1 and 2 (Table 1, eq. 4).

@@ -2,7 +2,7 @@
 
 A :class:`Terrain` is a pytree (a ``NamedTuple`` of arrays), so it can be passed into
 jitted functions as data. Heights are in metres, horizontal coordinates in km
-(SPEC §1). The grid is *node-centred*: ``heights[i, j]`` is the height at
+(docs/model.md §1, units and frames). The grid is *node-centred*: ``heights[i, j]`` is the height at
 ``(x_min + j * cell_km, y_min + i * cell_km)``, so a 200 km map with 1 km cells has
 201 × 201 nodes and the four map corners are grid nodes. Rows are y, columns are x.
 
@@ -82,7 +82,7 @@ class Terrain(NamedTuple):
         """Signed slope angle (rad) of the straight ground line from (x0, y0) to (x1, y1).
 
         ``atan((h1 - h0) / horizontal distance)`` with heights in m converted to km
-        (SPEC §1). Positive uphill. Zero for a zero-length step.
+        (docs/model.md §1). Positive uphill. Zero for a zero-length step.
         """
         dh_km = (self.height(x1, y1) - self.height(x0, y0)) / 1000.0
         dist = jnp.hypot(x1 - x0, y1 - y0)

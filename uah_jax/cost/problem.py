@@ -105,7 +105,7 @@ def make_problem(scenario: Scenario, field=None, n_waypoints: int = 20, *,
         field: a threat field; default :func:`~uah_jax.static_field` of the scenario.
         n_waypoints: n, the number of free waypoints (E has 2n entries).
         segment_samples: points sampled inside each of the n+1 segments for the threat
-            and collision terms, each weighted ``1/segment_samples`` (SPEC §5.5);
+            and collision terms, each weighted ``1/segment_samples`` (docs/model.md §5.2);
             0 = the paper (waypoints only).
         t0: time (h) at the start point.
         start: ``(x, y, z)`` to plan from instead of the scenario's S (replanning). Its x

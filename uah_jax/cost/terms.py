@@ -1,6 +1,6 @@
 """The path cost of the paper (sec. 3.3, eqs. 19–37), exact and smooth, for ONE path.
 
-J = w1 f1 + w2 f2 + w3 f3 + g1 + g2 + g3 (eq. 19), with (SPEC §5):
+J = w1 f1 + w2 f2 + w3 f3 + g1 + g2 + g3 (eq. 19), with (docs/model.md §5):
 
 * f1 — length (eqs. 21–23): sum of the n+1 3-D segment lengths, km (z converted to km).
 * f2 — threat (eqs. 24–27): at the waypoints p_1..p_n (weight 1) and at
@@ -263,7 +263,7 @@ def _total(problem: Problem, t: CostTerms):
 def cost_terms(problem: Problem, E) -> CostTerms:
     """The six exact terms of eq. 19 for one path ``E [2n]``.
 
-    References: eqs. 21–37; SPEC §5.
+    References: eqs. 21–37; docs/model.md §5.
     """
     return _terms(problem, E, _hard)
 

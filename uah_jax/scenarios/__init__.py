@@ -1,10 +1,10 @@
-"""Built-in scenarios: Map 1 and Map 2 of the paper's Table 2, with SPEC §8's corrections.
+"""Built-in scenarios: Map 1 and Map 2 of the paper's Table 2, corrected (docs/model.md §8.1).
 
 Every constant the paper leaves open is chosen here, once, and listed in
 ``docs/model.md``: threat types, intentions and headings (the paper gives none), the
 terrain generator's style and seed, and the cell size. Cost and helicopter constants are
 the defaults of :class:`~uah_jax.scenario.CostParams` and
-:class:`~uah_jax.scenario.UAHParams` (SPEC §8's suggested values).
+:class:`~uah_jax.scenario.UAHParams` (the defaults listed in docs/model.md §8.3).
 """
 
 from __future__ import annotations
@@ -17,7 +17,7 @@ __all__ = ["map1", "map2", "PRESETS", "get"]
 
 
 def _lift(scenario: Scenario) -> Scenario:
-    """Raises S and T to terrain + H_safe where the generated terrain is higher (SPEC §8)."""
+    """Raises S and T to terrain + H_safe where the terrain is higher (docs/model.md §8.1)."""
     terrain = scenario.terrain_model()
     h_safe = scenario.uah.h_safe
     out = {}

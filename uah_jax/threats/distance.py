@@ -1,4 +1,4 @@
-"""Exact Euclidean distance transforms in pure JAX (SPEC §4, "distance field").
+"""Exact Euclidean distance transforms in pure JAX (docs/model.md §4.5, distance fields).
 
 For a boolean mask ``[..., H, W]`` on a square grid of spacing ``cell_km``, the distance
 (km) from every cell centre to the nearest ``True`` cell (0 on ``True`` cells), and

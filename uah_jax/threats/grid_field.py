@@ -1,4 +1,4 @@
-"""A gridded, time-sliced threat field: what a forecast hands the cost (SPEC §5.2, §5.6).
+"""A gridded, time-sliced threat field: what a forecast hands the cost (docs/model.md §5.9).
 
 :class:`GridField` implements the :class:`~uah_jax.threats.field.ThreatField` protocol
 from a table of distance fields and nearest-zone heights over the terrain's node grid at
@@ -6,7 +6,7 @@ from a table of distance fields and nearest-zone heights over the terrain's node
 time** (clamped to the first and last slice, and to the map border), and returns the
 squared distance and the height of every threat.
 
-Layout (SPEC §5.6: the threat term is bound by memory gathers): the table is
+Layout (docs/model.md §5.9: the threat term is bound by table reads): the table is
 ``[H, W, S, K, 2]`` (distance km, height m), so for one point the two neighbouring slices
 of all K threats at one grid node are ``4K`` contiguous numbers: four contiguous reads
 per point (the four corners of its cell), instead of ``8K`` scattered reads from

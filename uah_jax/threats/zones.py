@@ -1,4 +1,4 @@
-"""Dynamic no-fly zones: highest-density regions of the diffused grids (sec. 3.2.4; SPEC §4).
+"""No-fly zones: highest-density regions of the diffused grids (sec. 3.2.4; docs/model.md §4.4).
 
 The no-fly zone of a threat at a time slice is the smallest set of cells holding
 ``coverage`` (default 0.95) of the slice's probability mass: the superlevel set
