@@ -157,8 +157,8 @@ def check_polygon(rings, where: str):
         if any(pts[i] == pts[i + 1] for i in range(len(pts) - 1)):
             i = next(i for i in range(len(pts) - 1) if pts[i] == pts[i + 1])
             raise ValueError(f"{where}: {name} repeats point {i} ({pts[i]}) consecutively")
-        if len(set(pts)) < 3 or signed_area(pts) == 0.0:
-            raise ValueError(f"{where}: {name} has zero area")
+        if len(set(pts)) < 3:
+            raise ValueError(f"{where}: {name} has fewer than 3 distinct points")
         out.append(pts)
     a, b = edges(out)
     first = np.zeros(a.shape[0], np.int64)
@@ -174,6 +174,10 @@ def check_polygon(rings, where: str):
         pt = lambda v: f"({float(v[0]):.9g}, {float(v[1]):.9g})"  # noqa: E731
         raise ValueError(f"{where}: self-intersection: edge {i} {pt(a[i])} -> {pt(b[i])} "
                          f"meets edge {j} {pt(a[j])} -> {pt(b[j])}")
+    for k, ring in enumerate(out):
+        if signed_area(ring) == 0.0:
+            raise ValueError(f"{where}: {'exterior ring' if k == 0 else f'hole {k}'} has "
+                             "zero area")
     for k in range(1, len(out)):
         px, py = out[k][0]
         if not contains(out[:1], [px], [py])[0]:
