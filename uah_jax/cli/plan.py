@@ -31,10 +31,6 @@ from uah_jax.mission.record import _atomic
 
 __all__ = ["add_parser", "run"]
 
-#: The planner's budget in the CLI (per plan).
-PLANNER_OPTIONS = dict(colony_size=30, max_iter=100)
-
-
 def add_parser(subparsers):
     """Adds ``plan`` to an ``argparse`` subparsers object.
 
@@ -57,6 +53,13 @@ def add_parser(subparsers):
                    help="compare the four strategies over this many true worlds "
                    "(default: 0, no comparison)")
     p.add_argument("--out", default="uah_out", help="output folder (default: uah_out)")
+    p.add_argument("--n-waypoints", type=int, default=16, dest="n_waypoints",
+                   help="waypoints n of every plan (default: 16)")
+    p.add_argument("--particles", type=int, default=256,
+                   help="forecast particles per threat (default: 256)")
+    p.add_argument("--colony", type=int, default=30, help="colony size (default: 30)")
+    p.add_argument("--max-iter", type=int, default=100, dest="max_iter",
+                   help="optimiser iterations per plan (default: 100)")
     return p
 
 
@@ -79,18 +82,23 @@ def run(args) -> int:
         raise CliError(f"unknown algorithm {args.algo!r}: use one of {sorted(optim.ALGORITHMS)}")
     if args.strategy not in STRATEGIES:
         raise CliError(f"unknown strategy {args.strategy!r}: use one of {list(STRATEGIES)}")
-    if args.worlds < 0:
-        raise CliError(f"--worlds must be >= 0 (got {args.worlds})")
+    for flag, v, lo in (("--worlds", args.worlds, 0), ("--n-waypoints", args.n_waypoints, 1),
+                        ("--particles", args.particles, 1), ("--colony", args.colony, 4),
+                        ("--max-iter", args.max_iter, 1)):
+        if v < lo:
+            raise CliError(f"{flag} must be >= {lo} (got {v})")
     scenario = load_scenario(args.scenario)
     if not scenario.threats:
         raise CliError(f"scenario {scenario.name!r} has no threats to fly against")
     out = check_out_dir(args.out)
-    planner = optim_planner(args.algo, **PLANNER_OPTIONS)
+    planner = optim_planner(args.algo, colony_size=args.colony, max_iter=args.max_iter)
+    fly_options = dict(n_waypoints=args.n_waypoints,
+                       forecast_options=dict(particles=args.particles))
     key = jax.random.key(args.seed)
     wk = world_keys(args.seed, max(args.worlds, 1))[0]
     t0 = time.perf_counter()
     mission = fly(key, scenario, strategy=args.strategy, planner=planner, world_key=wk,
-                  progress=_progress)
+                  progress=_progress, **fly_options)
     sys.stderr.write("\n")
     try:
         mission.save(out)
@@ -121,7 +129,7 @@ def run(args) -> int:
             sys.stderr.write("comparing the strategies ...\n")
             cmp = compare_strategies(
                 key, scenario, worlds=args.worlds, fixed_worlds=max(args.worlds, 1000),
-                seed=args.seed, planner=planner,
+                seed=args.seed, planner=planner, **fly_options,
                 progress=lambda s, i, n: (sys.stderr.write(f"\r{s}: world {i}/{n}"),
                                           sys.stderr.flush()))
             sys.stderr.write("\n")

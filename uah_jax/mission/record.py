@@ -16,7 +16,6 @@ import dataclasses
 import json
 import os
 import secrets
-import tempfile
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -294,10 +293,12 @@ def _float(v) -> float:
 
 
 def _atomic(path: str, write) -> None:
-    folder = os.path.dirname(os.path.abspath(path))
-    fd, tmp = tempfile.mkstemp(dir=folder, prefix=".tmp-" + os.path.basename(path) + "-")
+    """Writes ``path`` via a fresh temporary file in its folder, then ``os.replace``."""
+    folder, name = os.path.split(os.path.abspath(path))
+    tmp = os.path.join(folder, f".{name}.{os.getpid()}.{secrets.token_hex(4)}.part")
+    fh = open(tmp, "xb")  # opened before the try: never unlink a name we did not create
     try:
-        with os.fdopen(fd, "wb") as fh:
+        with fh:
             write(fh)
             fh.flush()
             os.fsync(fh.fileno())

@@ -1,0 +1,90 @@
+"""``uah-jax plan`` through a subprocess: success, each bad input, Ctrl-C mid-flight."""
+
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+
+from uah_jax.mission import Mission
+from uah_jax.scenario import Scenario, TerrainSpec, Threat
+
+FAST = ["--particles", "16", "--n-waypoints", "4", "--colony", "8", "--max-iter", "8"]
+
+
+def _scenario(path, size_x=60.0, cell=1.0):
+    sc = Scenario(name="tinycli", bounds=(0.0, size_x, 0.0, 60.0, 0.0, 1000.0),
+                  start=(2.0, 30.0, 300.0), target=(size_x - 2, 30.0, 300.0), cell_km=cell,
+                  terrain=TerrainSpec(style="flat"),
+                  threats=(Threat("gun", size_x / 2, 18.0, heading_deg=90, radius_km=8.0),))
+    sc.to_json(path)
+    return str(path)
+
+
+def _run(args, timeout=600):
+    return subprocess.run([sys.executable, "-m", "uah_jax.cli", "plan", *args],
+                          capture_output=True, text=True, timeout=timeout)
+
+
+def test_plan_writes_record_and_pictures(tmp_path):
+    sc = _scenario(tmp_path / "s.json")
+    out = tmp_path / "out"
+    r = _run([sc, "--out", str(out), "--worlds", "1", *FAST])
+    assert r.returncode == 0, r.stderr
+    assert "Pre-planning" in r.stdout and "Collision warning point" in r.stdout
+    assert "frac exposed" in r.stdout and "static-replan" in r.stdout
+    assert "flying: step" in r.stderr
+    m = Mission.load(out)
+    assert m.status == "complete" and m.plans
+    names = sorted(os.listdir(out))
+    for suffix in ("mission3d", "replanning", "convergence", "exposure"):
+        assert f"tinycli_{suffix}.png" in names
+    assert "strategies.json" in names and not [n for n in names if n.startswith(".")]
+
+
+@pytest.mark.parametrize("case, match", [
+    ("missing", "cannot read scenario file"),
+    ("invalid", "not valid JSON"),
+    ("algo", "unknown algorithm 'nope'"),
+    ("strategy", "unknown strategy 'sideways'"),
+    ("out", "is an existing file"),
+])
+def test_plan_bad_input_one_line_exit_2(tmp_path, case, match):
+    sc = _scenario(tmp_path / "s.json")
+    bad = tmp_path / "bad.json"
+    bad.write_text("{not json")
+    (tmp_path / "file").write_text("x")
+    args = {"missing": [str(tmp_path / "nope.json")], "invalid": [str(bad)],
+            "algo": [sc, "--algo", "nope"], "strategy": [sc, "--strategy", "sideways"],
+            "out": [sc, "--out", str(tmp_path / "file")]}[case]
+    if case != "out":
+        args += ["--out", str(tmp_path / "o")]
+    r = _run(args, timeout=120)
+    assert r.returncode == 2
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("uah-jax: error:") and match in lines[0]
+    assert "Traceback" not in r.stderr
+    assert not (tmp_path / "o" / "mission.json").exists()
+
+
+def test_ctrl_c_mid_flight_leaves_a_loadable_record(tmp_path):
+    sc = _scenario(tmp_path / "s.json", size_x=200.0, cell=2.0)  # ~30 control steps
+    out = tmp_path / "out"
+    p = subprocess.Popen([sys.executable, "-m", "uah_jax.cli", "plan", sc, "--out", str(out),
+                          *FAST], stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    os.set_blocking(p.stderr.fileno(), False)
+    seen, t_end = b"", time.time() + 300
+    while b"step    3" not in seen and time.time() < t_end and p.poll() is None:
+        chunk = p.stderr.read()
+        seen += chunk or b""
+        time.sleep(0.05)
+    assert p.poll() is None, seen.decode()
+    p.send_signal(signal.SIGINT)
+    out_s, err_s = p.communicate(timeout=120)
+    assert p.returncode == 130, (out_s, err_s)
+    m = Mission.load(out)
+    assert m.status == "interrupted"
+    assert 3 <= len(m.track_t) and m.track_t[-1] < 196.0 / 200.0
+    assert len(m.plans) >= 1
