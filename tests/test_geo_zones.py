@@ -157,19 +157,20 @@ def test_stacked_field_and_cost_honour_zones():
     assert scenario_field(_flat()).__class__.__name__ == "StaticField"
     p = uah_jax.make_problem(s, field=f, n_waypoints=9)
     E = uah_jax.straight_line(p)
-    a = uah_jax.assess(p, E)
+    assess = jax.jit(uah_jax.assess)  # eager dispatch of every op is slow on first use
+    a = assess(p, E)
     assert not bool(a.clear) and int(a.intrusions[1]) > 0
     # Around the zone (y = 80 in the middle): clear of it.
     E2 = np.asarray(E).copy()
     E2[:9] = 50 + 30 * np.sin(np.pi * np.arange(1, 10) / 10)
-    a2 = uah_jax.assess(p, jnp.asarray(E2))
+    a2 = assess(p, jnp.asarray(E2))
     assert int(a2.intrusions[1]) == 0 and float(a2.closest[1]) > 0
-    assert float(uah_jax.path_cost(p, E)) > float(uah_jax.path_cost(p, jnp.asarray(E2)))
     # jit, vmap and the smooth surrogate's gradient work through the field.
     batch = jnp.stack([E, jnp.asarray(E2)])
     costs = jax.jit(jax.vmap(uah_jax.path_cost, in_axes=(None, 0)))(p, batch)
     assert costs.shape == (2,) and bool(jnp.all(jnp.isfinite(costs)))
-    g = jax.grad(uah_jax.smooth_path_cost, argnums=1)(p, jnp.asarray(E2), 0.5)
+    assert float(costs[0]) > float(costs[1])
+    g = jax.jit(jax.grad(uah_jax.smooth_path_cost, argnums=1))(p, jnp.asarray(E2), 0.5)
     assert bool(jnp.all(jnp.isfinite(g)))
 
 
@@ -202,10 +203,11 @@ def test_planned_path_clears_a_geojson_zone_on_the_real_dem(tmp_path):
     assert np.max(np.abs(np.sqrt(np.asarray(d2[-1], np.float64)) - ref)) < 0.5 * s.cell_km
     # Plan with a registry optimiser; the path must be clear of the zone and feasible.
     problem = uah_jax.make_problem(s, field=field, n_waypoints=10)
-    assert not bool(uah_jax.assess(problem, uah_jax.straight_line(problem)).clear)
+    assess = jax.jit(uah_jax.assess)
+    assert not bool(assess(problem, uah_jax.straight_line(problem)).clear)
     res = uah_jax.optim.solve("cts-abc-anchored", jax.random.key(0), uah_jax.path_objective,
                               problem.lower, problem.upper, data=problem, max_iter=150)
-    a = uah_jax.assess(problem, res.best_x)
+    a = assess(problem, res.best_x)
     assert bool(a.clear), np.asarray(a.closest)
     assert bool(a.success)
     # And it exports.
