@@ -94,7 +94,7 @@ def available(name: str, problem) -> str | None:
             return "evosax is not installed (pip install -e '.[bench]')"
         return None
     if name == "pygmo-abc":
-        if problem.is_path:
+        if problem.is_path or problem.name not in _np_functions():
             return "pygmo runs on the test functions only (its Python callback is per point)"
         try:
             import pygmo  # noqa: F401
@@ -296,14 +296,45 @@ def _quiet_stdout():
             os.close(saved)
 
 
+def _np_functions():
+    """NumPy twins of :mod:`uah_jax.testfns` (same formulas, ``(x, shift)``): pygmo calls
+    its fitness once per point from C++, and a JAX dispatch per point would dominate."""
+
+    def sphere(x, s):
+        z = x - s
+        return float(z @ z)
+
+    def rosenbrock(x, s):
+        y = x - s + 1.0
+        return float(np.sum(100.0 * (y[1:] - y[:-1] ** 2) ** 2 + (1.0 - y[:-1]) ** 2))
+
+    def rastrigin(x, s):
+        z = x - s
+        return float(10.0 * z.size + np.sum(z * z - 10.0 * np.cos(2.0 * np.pi * z)))
+
+    def griewank(x, s):
+        z = x - s
+        i = np.arange(1, z.size + 1)
+        return float(1.0 + z @ z / 4000.0 - np.prod(np.cos(z / np.sqrt(i))))
+
+    def ackley(x, s):
+        z = x - s
+        r = np.sqrt(np.mean(z * z) + 1e-30)
+        return float(-20.0 * np.exp(-0.2 * r) - np.exp(np.mean(np.cos(2.0 * np.pi * z)))
+                     + 20.0 + np.e)
+
+    return dict(sphere=sphere, rosenbrock=rosenbrock, rastrigin=rastrigin, griewank=griewank,
+                ackley=ackley)
+
+
 class _PygmoUDP:
-    """A pygmo user-defined problem around a jitted single-point objective."""
+    """A pygmo user-defined problem around a NumPy objective of one point."""
 
     def __init__(self, fn, lower, upper):
         self._fn, self._lo, self._hi = fn, lower, upper
 
     def fitness(self, x):
-        return [float(self._fn(x))]
+        return [self._fn(x)]
 
     def get_bounds(self):
         return (self._lo.tolist(), self._hi.tolist())
@@ -314,15 +345,19 @@ def _run_pygmo(problem, keys: Sequence, evals) -> Batch:
 
     from uah_jax.optim import converged_at, n_iter_for
 
-    single = jax.jit(lambda x: problem.objective(x, problem.data))
+    fn = _np_functions()[problem.name]
+    shift = np.asarray(problem.data, np.float64)
     lo, hi = np.asarray(problem.lower, np.float64), np.asarray(problem.upper, np.float64)
-    single(jnp.asarray(0.5 * (lo + hi), jnp.float32))  # compile
+    mid = 0.5 * (lo + hi)
+    want = float(problem.objective(jnp.asarray(mid, jnp.float32), problem.data))
+    if not np.isclose(fn(mid, shift), want, rtol=1e-4, atol=1e-4):  # the twins agree
+        raise RuntimeError(f"NumPy {problem.name} disagrees with uah_jax.testfns")
     gens = n_iter_for(SN, None, int(evals))
     seeds = np.asarray(jax.random.key_data(keys))[:, -1].astype(np.int64) % (2**31)
     finals, xs, hists, fevals = [], [], [], []
     t0 = time.perf_counter()
     for s in seeds:
-        prob = pg.problem(_PygmoUDP(lambda x: single(jnp.asarray(x, jnp.float32)), lo, hi))
+        prob = pg.problem(_PygmoUDP(lambda x: fn(np.asarray(x), shift), lo, hi))
         algo = pg.algorithm(pg.bee_colony(gen=gens, limit=5, seed=int(s)))
         algo.set_verbosity(1)  # one log line per generation, for the curve
         with _quiet_stdout():
