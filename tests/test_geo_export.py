@@ -293,3 +293,57 @@ def test_cli_export(tmp_path, scenario, waypoints, capsys):
     for extra, match, scn in bad:
         with pytest.raises(CliError, match=match):
             _cli(["export", str(tmp_path / scn)] + extra)
+
+
+def _mission_record(scenario, waypoints):
+    """A real :class:`uah_jax.Mission` (not a stand-in), filled field by field."""
+    import dataclasses
+
+    from uah_jax.mission.record import _PLAN_ARRAYS, PlanRecord
+
+    given = {"index": 0, "waypoints": waypoints, "zone_times": np.array([0.0, 0.25]),
+             "zone_disc": np.array([[[60.0, 60.0, 5.0], [62.0, 61.0, 6.0]]]),
+             "terms": {k: 0.0 for k in ("f1", "f2", "f3", "g1", "g2", "g3")},
+             "warning_point": None, "field_kind": "forecast"}
+    kw = {}
+    for f in dataclasses.fields(PlanRecord):
+        if f.name in given:
+            kw[f.name] = given[f.name]
+        elif f.name in _PLAN_ARRAYS:
+            kw[f.name] = np.zeros(1)
+        elif f.type in ("bool",) or f.name in ("feasible", "clear", "success",
+                                                "kept_previous"):
+            kw[f.name] = True
+        elif f.type == "int":
+            kw[f.name] = 0
+        else:
+            kw[f.name] = 0.0
+    plan = PlanRecord(**kw)
+    return uah_jax.Mission(scenario=scenario.to_dict(), strategy="static", options={},
+                           status="complete", plans=[plan], track_xyz=waypoints[::2],
+                           track_t=np.linspace(0.0, 1.0, len(waypoints[::2])))
+
+
+def test_cli_export_mission_record(tmp_path, scenario, waypoints):
+    from uah_jax.cli._common import CliError
+
+    mission = _mission_record(scenario, waypoints)
+    mission.save(tmp_path / "rec")
+    assert _cli(["export", "--mission", str(tmp_path / "rec"), "--out",
+                 str(tmp_path / "m.geojson")]) == 0
+    fc = json.loads((tmp_path / "m.geojson").read_text())
+    coords = np.asarray(fc["features"][0]["geometry"]["coordinates"])
+    assert coords.shape == (len(waypoints[::2]), 3)  # the flown track
+    assert sorted(f["properties"]["t_h"] for f in fc["features"]
+                  if f["properties"].get("role") == "forecast zone") == [0.0, 0.25]
+    assert _cli(["export", "--mission", str(tmp_path / "rec"), "--which", "0", "--out",
+                 str(tmp_path / "m.plan")]) == 0
+    items = json.loads((tmp_path / "m.plan").read_text())["mission"]["items"]
+    assert len(items) == len(waypoints)  # plan 0's waypoints
+    with pytest.raises(CliError, match="which"):
+        _cli(["export", "--mission", str(tmp_path / "rec"), "--which", "5", "--out",
+              str(tmp_path / "x.plan")])
+    with pytest.raises(CliError, match="cannot read mission record"):
+        _cli(["export", "--mission", str(tmp_path / "none"), "--out", str(tmp_path / "x.plan")])
+    with pytest.raises(CliError, match="SCENARIO"):
+        _cli(["export", "--out", str(tmp_path / "x.plan")])

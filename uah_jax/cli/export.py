@@ -1,12 +1,14 @@
-"""``uah-jax export SCENARIO --out FILE [--waypoints W] [--format F] [--n N]``: a path as a
-mission file for ground-control software or GIS.
+"""``uah-jax export SCENARIO --out FILE [--waypoints W | --mission DIR] [--format F]``: a
+path as a mission file for ground-control software or GIS.
 
 Writes the path with the scenario's threats and no-fly zones as a QGroundControl
 ``.plan``, an ArduPilot / Mission Planner ``.waypoints`` (QGC WPL 110), a GeoJSON or a
 KML file (:func:`uah_jax.export`; the format follows the suffix of ``--out`` unless
 ``--format`` is given). The path is ``--waypoints`` (a ``.npy`` array ``[m, 3]`` or a
 ``.json`` list of ``[x km, y km, z m]``, or a JSON object with a ``"waypoints"`` list),
-or else the straight S→T line with ``N`` waypoints. The scenario needs a geographic
+or a mission record folder ``--mission DIR`` (written by ``uah-jax plan``; its flown track,
+or a plan with ``--which``, and its own scenario when SCENARIO is left out), or else the
+straight S→T line with ``N`` waypoints. The scenario needs a geographic
 reference (a GeoTIFF terrain, or ``terrain.geo``); altitudes are written above mean sea
 level (``docs/model.md``, "Real-world data"). Needs the ``geo`` extra.
 """
@@ -37,13 +39,19 @@ def add_parser(subparsers):
     p = subparsers.add_parser(
         "export", help="write a path as a .plan, .waypoints, .geojson or .kml mission file",
         description=__doc__.split("\n\n")[0].replace("``", ""))
-    p.add_argument("scenario", help="a scenario .json file with a geographic reference")
+    p.add_argument("scenario", nargs="?", default=None,
+                   help="a scenario .json file with a geographic reference (optional with "
+                   "--mission)")
     p.add_argument("--out", required=True,
                    help="output file; its suffix picks the format (.plan, .waypoints, "
                    ".geojson, .kml)")
     p.add_argument("--waypoints", default=None,
                    help="the path: .npy [m, 3] or .json (x km, y km, z m); default: the "
                    "straight S->T line")
+    p.add_argument("--mission", default=None,
+                   help="a mission record folder (mission.json + mission.npz) to export")
+    p.add_argument("--which", default="track",
+                   help="with --mission: track (default), first, last or a plan index")
     p.add_argument("--format", choices=sorted(FORMATS), default=None,
                    help="override the format implied by the suffix of --out")
     p.add_argument("--n", type=int, default=20,
@@ -76,25 +84,51 @@ def _read_waypoints(path: str) -> np.ndarray:
     return arr
 
 
+def _read_mission(folder: str):
+    from uah_jax.mission import Mission
+
+    try:
+        return Mission.load(folder)
+    except OSError as e:
+        raise CliError(f"cannot read mission record {folder!r}: {e.strerror or e}") from None
+    except (ValueError, KeyError) as e:
+        raise CliError(f"mission record {folder!r}: {one_line(e)}") from None
+
+
 def run(args) -> int:
     """Runs ``export`` for parsed ``args`` (``scenario``, ``out``, ``waypoints``,
-    ``format``, ``n``, ``firmware``, ``above_terrain``).
+    ``mission``, ``which``, ``format``, ``n``, ``firmware``, ``above_terrain``).
 
     Returns:
         0 on success.
 
     Raises:
-        CliError: a bad scenario, ``--n``, waypoints file or output file, a scenario
+        CliError: a bad scenario, ``--n``, waypoints file, mission record, ``--which``
+            or output file, a scenario
             without a geographic reference, or a missing ``geo`` extra.
     """
     if args.n < 1:
         raise CliError(f"--n must be >= 1 (got {args.n})")
-    scenario = load_scenario(args.scenario)
+    if args.mission is not None and args.waypoints is not None:
+        raise CliError("give --waypoints or --mission, not both")
+    mission = _read_mission(args.mission) if args.mission is not None else None
+    if args.scenario is not None:
+        scenario = load_scenario(args.scenario)
+    elif mission is not None:
+        try:
+            scenario = uah_jax.Scenario.from_dict(mission.scenario)
+        except (ValueError, TypeError, OSError) as e:
+            raise CliError(f"mission record {args.mission!r}: {one_line(e)}") from None
+    else:
+        raise CliError("give a SCENARIO (or --mission DIR)")
     if scenario.geo is None:
         raise CliError(f"scenario {scenario.name!r} has no geographic reference: build it "
                        "on a GeoTIFF (TerrainSpec.from_geotiff) or give its terrain "
                        "geo=Geo.local(lat, lon)")
-    if args.waypoints is not None:
+    which = int(args.which) if args.which.lstrip("-").isdigit() else args.which
+    if mission is not None:
+        waypoints, what = mission, f"mission {args.mission} ({which})"
+    elif args.waypoints is not None:
         waypoints, what = _read_waypoints(args.waypoints), f"the path {args.waypoints}"
     else:
         problem = uah_jax.make_problem(scenario, n_waypoints=args.n)
@@ -104,7 +138,7 @@ def run(args) -> int:
     if not os.path.isdir(folder):
         raise CliError(f"cannot write {args.out!r}: folder {folder!r} does not exist")
     try:
-        uah_jax.export(waypoints, args.out, args.format, scenario=scenario,
+        uah_jax.export(waypoints, args.out, args.format, scenario=scenario, which=which,
                        firmware=args.firmware, above_terrain=args.above_terrain)
     except ImportError as e:
         raise CliError(one_line(e)) from None

@@ -137,7 +137,8 @@ def route(plan_or_mission, scenario=None, *, which="track") -> Route:
             wp = track
             t = np.asarray(getattr(obj, "track_t", ()), np.float64)
             times = t if t.shape == (track.shape[0],) else None
-        elif plans and (which in ("track", "last", "first") or isinstance(which, int)):
+        elif plans and (which in ("track", "last", "first") or (
+                isinstance(which, int) and -len(plans) <= which < len(plans))):
             i = {"track": -1, "last": -1, "first": 0}.get(which, which)
             wp = np.asarray(plans[i].waypoints, np.float64)
         else:
