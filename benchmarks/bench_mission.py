@@ -1,0 +1,117 @@
+"""Benchmark of whole missions (the predict–plan–warn–replan driver) on Map 1 and Map 2.
+
+    python benchmarks/bench_mission.py                      # full run
+    python benchmarks/bench_mission.py --worlds 20          # >= 20 worlds per strategy
+    python benchmarks/bench_mission.py --quick              # a smoke run
+
+Per map:
+
+* **one mission** with the driver's defaults (``strategy="replan"``, a forecast every
+  control step): compile time (a 2-step warm-up mission that compiles the forecast, the
+  solve, ``assess`` and the warning check), then the end-to-end wall time of a full
+  mission after compilation, split into forecasts, solves, checks and the rest; the
+  number of warnings / replans and the solve time per replan;
+* **the four strategies** on the same true worlds: true exposure (mean minutes within
+  R_max, fraction of worlds with any exposure), path length and compute time; the
+  replanning strategies fly ``--worlds`` worlds one by one (with ``--predict-every``),
+  the fixed plans are scored over ``--fixed-worlds`` worlds in one vmapped program.
+
+Prints tables and writes ``benchmarks/results/bench_mission.json``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import sys
+import time
+
+import jax
+import numpy as np
+
+import uah_jax
+from uah_jax.mission import compare_strategies, fly, world_keys
+
+RESULTS = os.path.join(os.path.dirname(__file__), "results", "bench_mission.json")
+
+
+def one_mission(sc, seed):
+    key = jax.random.key(seed)
+    wk = world_keys(seed, 1)[0]
+    t = time.perf_counter()
+    fly(key, sc, world_key=wk, max_steps=2)  # compiles everything a mission runs
+    compile_s = time.perf_counter() - t
+    t = time.perf_counter()
+    m = fly(key, sc, world_key=wk)
+    wall = time.perf_counter() - t
+    tm = m.timings
+    solves = [p.solve_s for p in m.plans[1:]]
+    return dict(compile_s=compile_s, wall_s=wall, forecast_s=tm["forecast"],
+                solve_s=tm["solve"], check_s=tm["check"],
+                other_s=wall - tm["forecast"] - tm["solve"] - tm["check"],
+                steps=int(len(m.track_t) - 1), warnings=int(len(m.warning_points)),
+                replans=m.n_replans, status=m.status,
+                solve_per_replan_s=float(np.mean(solves)) if solves else 0.0,
+                preplan_solve_s=m.plans[0].solve_s,
+                exposure_min=m.exposure["time_h"] * 60, path_length_km=m.path_length_km,
+                table=m.table())
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--maps", nargs="+", default=["map1", "map2"])
+    ap.add_argument("--worlds", type=int, default=8,
+                    help="worlds per replanning strategy (default 8)")
+    ap.add_argument("--fixed-worlds", type=int, default=1000)
+    ap.add_argument("--predict-every", type=int, default=5,
+                    help="forecast refresh (control steps) in the strategy comparison")
+    ap.add_argument("--skip-mission", action="store_true")
+    ap.add_argument("--quick", action="store_true")
+    a = ap.parse_args(argv)
+    if a.quick:
+        a.worlds, a.fixed_worlds, a.maps = 1, 50, ["map1"]
+    res = dict(platform=platform.platform(), cpu_count=os.cpu_count(), jax=jax.__version__,
+               device=str(jax.devices()[0]), args=vars(a), maps={})
+    for name in a.maps:
+        sc = uah_jax.scenarios.get(name)
+        r = {}
+        if not a.skip_mission:
+            r["mission"] = one_mission(sc, 0)
+            mm = r["mission"]
+            print(f"== {name}: one 'replan' mission (defaults) ==")
+            print(mm["table"])
+            print(f"compile {mm['compile_s']:.1f} s; mission {mm['wall_s']:.1f} s after "
+                  f"compilation (forecasts {mm['forecast_s']:.1f}, solves {mm['solve_s']:.1f}, "
+                  f"checks {mm['check_s']:.1f}, other {mm['other_s']:.1f}); {mm['steps']} steps, "
+                  f"{mm['replans']} replans, {mm['solve_per_replan_s']:.2f} s per replan solve")
+            sys.stdout.flush()
+        t = time.perf_counter()
+        cmp = compare_strategies(
+            jax.random.key(0), sc, worlds=a.worlds, fixed_worlds=a.fixed_worlds, seed=0,
+            predict_every=a.predict_every,
+            progress=lambda s, i, n, name=name: (sys.stderr.write(f"\r{name} {s}: world {i}/{n}"),
+                                      sys.stderr.flush()))
+        sys.stderr.write("\n")
+        r["strategies"] = cmp
+        r["strategies_wall_s"] = time.perf_counter() - t
+        print(f"== {name}: strategies (replanning over {a.worlds} worlds, predict_every="
+              f"{a.predict_every}; fixed plans over {a.fixed_worlds}) ==")
+        print(f"{'strategy':<15}{'worlds':>7}{'exposure min':>14}{'frac exposed':>14}"
+              f"{'length km':>11}{'compute s':>11}")
+        for s, v in cmp.items():
+            print(f"{s:<15}{v['worlds']:>7d}{v['mean_time_min']:>14.2f}"
+                  f"{v['frac_exposed']:>14.2f}{v['path_length_km']:>11.1f}"
+                  f"{v['compute_s']:>11.2f}")
+        sys.stdout.flush()
+        res["maps"][name] = r
+        os.makedirs(os.path.dirname(RESULTS), exist_ok=True)
+        with open(RESULTS + ".part", "w") as fh:
+            json.dump(res, fh, indent=1)
+        os.replace(RESULTS + ".part", RESULTS)
+    print(f"wrote {RESULTS}")
+
+
+if __name__ == "__main__":
+    main()
