@@ -278,3 +278,22 @@ def test_missing_extra_names_it(monkeypatch):
         _deps.require("pyproj")
     with pytest.raises(ImportError, match=r"uah-jax\[geo\]"):
         Geo.local(12.345, 6.789).to_latlon(0.0, 0.0)  # a CRS not cached yet
+
+
+def test_lzw_geotiff_read_through_pillow_when_tifffile_lacks_the_codec(tmp_path):
+    from PIL import Image, TiffImagePlugin
+
+    z = _heights()
+    info = TiffImagePlugin.ImageFileDirectory_v2()
+    for tag, typ, value in [(33550, 12, (PIX, PIX, 0.0)),
+                            (33922, 12, (0.0, 0.0, 0.0, E0, N0, 0.0)),
+                            (34735, 3, _geokeys(32633))]:
+        info[tag] = value
+        info.tagtype[tag] = typ
+    path = tmp_path / "lzw.tif"
+    Image.fromarray(z[::-1].copy()).save(path, compression="tiff_lzw", tiffinfo=info)
+    with tifffile.TiffFile(path) as tif:
+        assert tif.pages.first.compression == 5  # LZW
+    r = read_geotiff(path)
+    np.testing.assert_array_equal(r.heights, z)
+    assert r.geo.crs == "EPSG:32633" and r.geo.origin_e == pytest.approx(E0 + PIX / 2)

@@ -185,6 +185,21 @@ def _nodata_mask(arr: np.ndarray, nodata: float | None) -> np.ndarray:
     return bad
 
 
+def _pillow_pixels(path: str, compression, err) -> np.ndarray:
+    """The pixels through Pillow's libtiff when tifffile lacks the codec (e.g. LZW
+    without imagecodecs); the tags still come from tifffile."""
+    from PIL import Image  # Pillow ships with matplotlib
+
+    try:
+        with Image.open(path) as img:
+            return np.asarray(img)
+    except Exception:  # noqa: BLE001 - any decoder failure: report tifffile's reason
+        name = getattr(compression, "name", compression)
+        raise ValueError(f"GeoTIFF {path!r}: cannot decode its {name} compressed pixels "
+                         f"({err}); install imagecodecs (pip install imagecodecs) or "
+                         "rewrite it uncompressed (gdal_translate -co COMPRESS=NONE)") from None
+
+
 def read_geotiff(path, *, nodata: str = "nearest", crs: str | None = None) -> GeoRaster:
     """Reads a single-band GeoTIFF DEM with its georeferencing (module docstring).
 
@@ -222,7 +237,10 @@ def read_geotiff(path, *, nodata: str = "nearest", crs: str | None = None) -> Ge
         with tifffile.TiffFile(path) as tif:
             page = tif.pages.first
             tags = {t.code: t.value for t in page.tags.values()}
-            arr = page.asarray()
+            try:
+                arr = page.asarray()
+            except (KeyError, ValueError, ImportError, NotImplementedError) as e:
+                arr = _pillow_pixels(path, page.compression, e)
     finally:
         log.setLevel(level)
     arr = np.asarray(arr)
