@@ -16,7 +16,7 @@ from uah_jax.cost import (
 )
 from uah_jax.geo import Geo, export
 from uah_jax.mission import Mission, evaluate_plans, fly
-from uah_jax.plan import Assessment, assess
+from uah_jax.plan import Assessment, PlanResult, assess, plan_path, plan_paths
 from uah_jax.scenario import (
     CostParams,
     MotionParams,
@@ -51,7 +51,7 @@ __all__ = [
     "Problem", "make_problem", "decode", "CostTerms", "cost_terms", "path_cost",
     "smooth_cost_terms", "smooth_path_cost", "path_objective", "smooth_path_objective",
     "straight_line",
-    "Assessment", "assess",
+    "Assessment", "assess", "PlanResult", "plan_path", "plan_paths",
     "mission", "fly", "Mission", "evaluate_plans",
     "geo", "Geo", "export", "NoFlyZone", "PolygonField", "StackedField", "scenario_field",
 ]

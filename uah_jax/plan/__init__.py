@@ -1,5 +1,25 @@
-"""Planning on top of the paper's optimisers: is a plan safe and flyable (``assess``)."""
+"""Planning on top of the paper's optimisers: the recommended planner and ``assess``.
+
+``assess`` says whether a path is safe and flyable; ``encodings`` are search spaces that
+decode to the paper's path E (eq. 1); ``plan_path`` / ``plan_paths`` are the recommended
+planner (see ``docs/model.md``, "Planner extensions").
+"""
 
 from uah_jax.plan.assess import Assessment, assess
+from uah_jax.plan.encodings import (
+    ALTITUDES,
+    Encoded,
+    Encoding,
+    decode_theta,
+    encode,
+    encoded_objective,
+    smooth_encoded_objective,
+    straight_e,
+)
+from uah_jax.plan.planner import PlanConfig, PlanResult, plan_path, plan_paths
 
-__all__ = ["Assessment", "assess"]
+__all__ = [
+    "Assessment", "assess", "ALTITUDES", "Encoded", "Encoding", "decode_theta", "encode",
+    "encoded_objective", "smooth_encoded_objective", "straight_e", "PlanConfig",
+    "PlanResult", "plan_path", "plan_paths",
+]

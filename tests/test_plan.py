@@ -1,0 +1,116 @@
+"""The recommended planner and its encodings: clear paths, determinism, exact counts."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import uah_jax
+from uah_jax import optim
+from uah_jax.plan import Encoding, decode_theta, encode, encoded_objective, plan_path, plan_paths
+from uah_jax.scenario import Scenario, TerrainSpec, Threat
+
+N, M = 8, 2
+SMALL = dict(colony_size=20, max_evals=3000)
+
+
+@pytest.fixture(scope="module")
+def corridor():
+    """60 x 60 km, flat; a radar on the S-T line and the map's south edge below it leave
+    one corridor, to the north."""
+    s = Scenario(name="corridor", bounds=(0.0, 60.0, 0.0, 60.0, 0.0, 1000.0),
+                 start=(2.0, 10.0, 50.0), target=(58.0, 10.0, 50.0), cell_km=1.0,
+                 terrain=TerrainSpec(style="flat"),
+                 threats=(Threat("radar", 30.0, 10.0, radius_km=15.0),))
+    return uah_jax.make_problem(s, n_waypoints=N, segment_samples=M)
+
+
+@pytest.fixture(scope="module")
+def map1():
+    return uah_jax.make_problem(uah_jax.scenarios.map1(), n_waypoints=N, segment_samples=M)
+
+
+def test_clear_on_every_seed(corridor):
+    straight = uah_jax.assess(corridor, uah_jax.plan.straight_e(corridor))
+    assert not bool(straight.clear)
+    r = plan_paths(jax.random.split(jax.random.key(0), 10), corridor, **SMALL)
+    assert r.E.shape == (10, 2 * N) and r.waypoints.shape == (10, N + 2, 3)
+    assert bool(jnp.all(r.assessment.success)), r.assessment.closest
+    assert bool(jnp.all(r.assessment.closest > 0))
+    np.testing.assert_array_equal(np.asarray(r.n_evals), SMALL["max_evals"])
+    assert int(jnp.max(r.n_grads)) == 0
+    exact = jax.vmap(uah_jax.path_cost, in_axes=(None, 0))(corridor, r.E)
+    np.testing.assert_allclose(np.asarray(r.cost), np.asarray(exact), rtol=1e-6)
+
+
+def test_deterministic_per_key_and_batch_equals_loop(corridor):
+    keys = jax.random.split(jax.random.key(3), 3)
+    batch = plan_paths(keys, corridor, **SMALL)
+    for i in range(3):
+        one = plan_path(keys[i], corridor, **SMALL)
+        again = plan_path(keys[i], corridor, **SMALL)
+        np.testing.assert_array_equal(np.asarray(one.E), np.asarray(again.E))
+        np.testing.assert_allclose(np.asarray(one.E), np.asarray(batch.E[i]), atol=1e-3)
+    assert not np.array_equal(np.asarray(batch.E[0]), np.asarray(batch.E[1]))
+    chunked = plan_paths(keys, corridor, chunk_size=2, **SMALL)
+    np.testing.assert_allclose(np.asarray(chunked.cost), np.asarray(batch.cost), rtol=1e-5)
+
+
+def test_counts_with_every_stage(corridor):
+    far = corridor.replace(field=corridor.field._replace(radius=corridor.field.radius * 0.5))
+    r = plan_path(jax.random.key(1), corridor, search_problem=far, restarts=2,
+                  polish_evals=401, **SMALL)
+    assert int(r.n_evals) <= SMALL["max_evals"]
+    # global runs spend their share exactly; +1 re-evaluation; the polish its budget
+    assert int(r.n_evals) == 2 * ((SMALL["max_evals"] - 401 - 1) // 2) + 1 + 401
+    np.testing.assert_allclose(float(r.cost), float(uah_jax.path_cost(corridor, r.E)),
+                               rtol=1e-6)
+    assert r.history.ndim == 1 and bool(jnp.all(jnp.diff(r.history) <= 0))
+
+
+def test_options_off_is_the_papers_search(map1):
+    """Identity encoding (eq. 1's E, whole box) + abc, limit 5: the planner runs exactly
+    optim.solve on path_objective, from the first of its split keys."""
+    key = jax.random.key(7)
+    r = plan_path(key, map1, algorithm="abc", encoding=Encoding(0, "absolute"), limit=5,
+                  **SMALL)
+    k_glob, _ = jax.random.split(key)
+    ref = optim.solve("abc", jax.random.split(k_glob, 1)[0], uah_jax.path_objective,
+                      map1.lower, map1.upper, data=map1, limit=5, **SMALL)
+    np.testing.assert_allclose(np.asarray(r.E), np.asarray(ref.best_x), rtol=1e-6)
+    assert int(r.n_evals) == int(ref.n_evals)
+
+
+def test_encodings(map1):
+    n = map1.n_waypoints
+    ident = encode(map1, Encoding(0, "absolute"))
+    E = 0.5 * (map1.lower + map1.upper) + 10.0
+    np.testing.assert_allclose(np.asarray(decode_theta(E, ident)), np.asarray(E))
+    sine = encode(map1, Encoding(4, "absolute"))
+    assert sine.dim == 8
+    np.testing.assert_allclose(np.asarray(decode_theta(jnp.zeros(8), sine)),
+                               np.asarray(uah_jax.plan.straight_e(map1)), rtol=1e-6)
+    ter = encode(map1, Encoding(5, "terrain"))
+    thetas = jax.random.uniform(jax.random.key(0), (64, 5), minval=ter.lower, maxval=ter.upper)
+    Es = jax.vmap(decode_theta, in_axes=(0, None))(thetas, ter)
+    a = jax.vmap(uah_jax.assess, in_axes=(None, 0))(map1, Es)
+    assert int(jnp.sum(a.collisions)) == 0  # the terrain rule never collides
+    assert bool(jnp.all(Es[:, n:] <= map1.upper[None, n:]))
+    local = encode(map1, Encoding(0, "terrain", 0.01), base=Es[0])
+    np.testing.assert_allclose(np.asarray(decode_theta(jnp.zeros(n), local)),
+                               np.asarray(Es[0]), rtol=1e-6)
+    f = jax.vmap(encoded_objective, in_axes=(0, None))(thetas, ter)
+    np.testing.assert_allclose(np.asarray(f), np.asarray(a.cost), rtol=1e-6)
+
+
+def test_bad_options(corridor):
+    with pytest.raises(TypeError, match="unknown planner option"):
+        plan_path(jax.random.key(0), corridor, colony=3)
+    with pytest.raises(ValueError, match="`algorithm`"):
+        plan_path(jax.random.key(0), corridor, algorithm="abc+refine")
+    with pytest.raises(ValueError, match="`harmonics`"):
+        Encoding(-1)
+    with pytest.raises(ValueError, match="`local`"):
+        Encoding(0, "terrain", 2.0)
+    with pytest.raises(ValueError, match="`max_evals`"):
+        plan_path(jax.random.key(0), corridor, max_evals=100)

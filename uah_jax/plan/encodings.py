@@ -1,0 +1,207 @@
+"""Path encodings: search vectors that decode to the paper's path E (eq. 1).
+
+The paper searches E = [y_1..y_n, z_1..z_n] directly in the box of eq. 20. An
+*encoding* is a map ``theta -> E`` over its own box, so any optimiser searches ``theta``
+and the cost (eq. 19) is always evaluated on the decoded E: the model is unchanged, only
+the search space is. Two independent choices (``docs/model.md``, "Planner extensions"):
+
+* **Horizontal** (``harmonics``): ``H > 0`` searches H coefficients of a sine series
+  added to the straight S-to-T line, ``y_k = y_line(s_k) + sum_h a_h sin(h pi s_k)`` with
+  ``s_k = k / (n + 1)``, ``a_h`` in ``[-A / h, A / h]`` and ``A`` the map's width. Every
+  decoded path is smooth (few turns, so yaw limits, eqs. 30–32, hold) and its low
+  frequencies are what decides which side of a threat it passes; ``H = 0`` searches
+  ``y_1..y_n`` as in eq. 1.
+* **Vertical** (``altitude``): ``"absolute"`` searches z like y (a sine series over the
+  straight line's z when ``harmonics > 0``, else ``z_1..z_n``). ``"terrain"`` searches no
+  altitude at all: each waypoint flies at ``H_safe + H_con`` (less 1 m) above the terrain
+  under it, the top of eq. 29's cheapest band, and is then raised just enough that every
+  evaluation point inside its segments clears the terrain by ``H_safe`` (eq. 37), so
+  decoded paths never collide (unless the box's ceiling forbids it).
+
+Both decode with the cost's own sampling (``segment_samples`` points inside each of the
+n+1 segments) and clip E to the box of eq. 20.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from uah_jax.cost.problem import Problem
+from uah_jax.cost.terms import _terrain_height, path_cost, smooth_path_cost
+
+__all__ = ["Encoding", "Encoded", "encode", "decode_theta", "encoded_objective",
+           "smooth_encoded_objective", "straight_e", "ALTITUDES"]
+
+ALTITUDES = ("absolute", "terrain")
+_REPAIR_MARGIN_M = 1.0  # clearance kept above H_safe, absorbs bilinear rounding
+
+
+@dataclasses.dataclass(frozen=True)
+class Encoding:
+    """Static choice of encoding (hashable).
+
+    Attributes:
+        harmonics: H sine coefficients per searched coordinate (0: per-waypoint values,
+            eq. 1).
+        altitude: ``"absolute"`` (z searched) or ``"terrain"`` (z from the terrain rule).
+        local: ``None`` searches the whole box; a fraction ``r`` in (0, 1] searches
+            offsets from the base path of at most ``r`` times the box's width per
+            coordinate (with ``harmonics``: amplitudes ``r A / h``), for a local polish.
+    """
+
+    harmonics: int = 5
+    altitude: str = "terrain"
+    local: float | None = None
+
+    def __post_init__(self):
+        if isinstance(self.harmonics, bool) or not isinstance(self.harmonics, int) \
+                or self.harmonics < 0:
+            raise ValueError(f"`harmonics` (={self.harmonics!r}) must be an integer >= 0")
+        if self.altitude not in ALTITUDES:
+            raise ValueError(f"`altitude` (={self.altitude!r}) must be one of {ALTITUDES}")
+        if self.local is not None and not 0.0 < float(self.local) <= 1.0:
+            raise ValueError(f"`local` (={self.local!r}) must be None or in (0, 1]")
+
+    @property
+    def offsets(self) -> bool:
+        """Whether theta is added to the base path (sine series or local offsets)."""
+        return self.harmonics > 0 or self.local is not None
+
+
+@dataclasses.dataclass(frozen=True)
+class Encoded:
+    """A problem with its encoding: the optimisers' ``data`` (a pytree).
+
+    Attributes:
+        problem: the :class:`~uah_jax.Problem`.
+        base: ``[2n]`` E that offsets are added to (default: the straight S-to-T line).
+        basis: ``[H, n]`` ``sin(h pi s_k)`` (``[0, n]`` when ``harmonics == 0``).
+        lower, upper: ``[D]`` the box of theta.
+        encoding: the static :class:`Encoding`.
+    """
+
+    problem: Problem
+    base: Any
+    basis: Any
+    lower: Any
+    upper: Any
+    encoding: Encoding = Encoding()
+
+    @property
+    def dim(self) -> int:
+        return int(self.lower.shape[0])
+
+
+jax.tree_util.register_dataclass(Encoded, data_fields=["problem", "base", "basis", "lower",
+                                                       "upper"], meta_fields=["encoding"])
+
+
+def straight_e(problem: Problem) -> jnp.ndarray:
+    """E ``[2n]`` of the straight S-to-T line (y and z linear in x)."""
+    n = problem.n_waypoints
+    fr = jnp.arange(1, n + 1, dtype=jnp.float32) / (n + 1)
+    s, t = problem.start, problem.target
+    return jnp.concatenate([s[1] + fr * (t[1] - s[1]), s[2] + fr * (t[2] - s[2])])
+
+
+def encode(problem: Problem, encoding: Encoding | None = None, base=None) -> Encoded:
+    """The :class:`Encoded` problem (box and basis of ``theta``) for ``encoding``.
+
+    Args:
+        problem: a :class:`~uah_jax.Problem`.
+        encoding: an :class:`Encoding`; default ``Encoding()`` (5 harmonics, terrain).
+        base: ``[2n]`` path the offsets are added to; default the straight S-to-T line.
+
+    Returns:
+        :class:`Encoded`; its ``lower``/``upper`` are the optimiser's box.
+
+    Raises:
+        TypeError: if ``encoding`` is not an :class:`Encoding`. ValueError: bad ``base``.
+    """
+    enc = Encoding() if encoding is None else encoding
+    if not isinstance(enc, Encoding):
+        raise TypeError(f"`encoding` must be an Encoding, got {type(enc).__name__}")
+    n, H = problem.n_waypoints, enc.harmonics
+    base = straight_e(problem) if base is None else jnp.asarray(base, jnp.float32)
+    if base.shape != (2 * n,):
+        raise ValueError(f"`base` must have shape ({2 * n},), got {base.shape}")
+    lo, hi = problem.lower, problem.upper
+    s = np.arange(1, n + 1) / (n + 1)
+    basis = np.sin(np.pi * np.arange(1, H + 1)[:, None] * s[None, :]).astype(np.float32)
+    scale = 1.0 if enc.local is None else float(enc.local)
+    parts_lo, parts_hi = [], []
+    for c in range(1 if enc.altitude == "terrain" else 2):
+        width = hi[c * n:(c + 1) * n] - lo[c * n:(c + 1) * n]
+        if H:
+            amp = scale * width[0] / jnp.arange(1, H + 1, dtype=jnp.float32)
+            parts_lo.append(-amp)
+            parts_hi.append(amp)
+        elif enc.local is not None:
+            parts_lo.append(-scale * width)
+            parts_hi.append(scale * width)
+        else:
+            parts_lo.append(lo[c * n:(c + 1) * n])
+            parts_hi.append(hi[c * n:(c + 1) * n])
+    return Encoded(problem, base, jnp.asarray(basis).reshape(H, n),
+                   jnp.concatenate(parts_lo), jnp.concatenate(parts_hi), enc)
+
+
+def _terrain_altitude(problem: Problem, y):
+    """z [n] of the terrain rule: top of the cheapest band, raised to clear every sample."""
+    n, m = problem.n_waypoints, problem.segment_samples
+    s, t = problem.start, problem.target
+    f = jnp.arange(1, m + 1, dtype=jnp.float32) / (m + 1)  # [m]
+    lerp = lambda w: (w[:-1, None] + f[None, :] * (w[1:] - w[:-1])[:, None]).reshape(-1)  # noqa: E731
+    wx = jnp.concatenate([s[:1], problem.xs, t[:1]])
+    wy = jnp.concatenate([s[1:2], y, t[1:2]])
+    # One lookup for waypoints and samples; x is fixed by the planes, so the cost's
+    # column-wise bilinear sampler applies (and agrees with the cost to the last bit).
+    h = _terrain_height(problem.terrain, jnp.concatenate([problem.xs, lerp(wx)]),
+                        jnp.concatenate([y, lerp(wy)]))
+    z = h[:n] + problem.h_safe + problem.h_con - _REPAIR_MARGIN_M
+    if m == 0:
+        return z
+    wz = jnp.concatenate([s[2:3], z, t[2:3]])
+    need = h[n:].reshape(n + 1, m) + problem.h_safe + _REPAIR_MARGIN_M
+    deficit = jnp.maximum(need - lerp(wz).reshape(n + 1, m), 0.0)
+    # Raising both ends of a segment by d lifts its chord by d; the first (last) segment
+    # has a fixed S (T), so its free end must rise by deficit / f (deficit / (1 - f)).
+    both = jnp.max(deficit[1:-1], axis=1)  # [n-1] segments p_k -> p_k+1
+    first = jnp.max(deficit[0] / f)
+    last = jnp.max(deficit[-1] / (1.0 - f))
+    left = jnp.concatenate([both, last[None]])  # segment to the right of p_k ... p_n
+    right = jnp.concatenate([first[None], both])  # segment to the left of p_k
+    return z + jnp.maximum(left, right)
+
+
+def decode_theta(theta, data: Encoded) -> jnp.ndarray:
+    """E ``[2n]`` of a search vector ``theta [D]``, clipped to the box of eq. 20."""
+    p, enc = data.problem, data.encoding
+    n, H = p.n_waypoints, enc.harmonics
+
+    def coord(c):
+        part = theta[c * (H or n):(c + 1) * (H or n)]
+        if H:
+            return data.base[c * n:(c + 1) * n] + part @ data.basis
+        if enc.local is not None:
+            return data.base[c * n:(c + 1) * n] + part
+        return part
+
+    y = jnp.clip(coord(0), p.lower[:n], p.upper[:n])
+    z = _terrain_altitude(p, y) if enc.altitude == "terrain" else coord(1)
+    return jnp.concatenate([y, jnp.clip(z, p.lower[n:], p.upper[n:])])
+
+
+def encoded_objective(theta, data: Encoded):
+    """Exact J (eq. 19) of the decoded path: ``objective(x, data)`` for the optimisers."""
+    return path_cost(data.problem, decode_theta(theta, data))
+
+
+def smooth_encoded_objective(theta, data: Encoded, temperature):
+    """The smooth surrogate of :func:`encoded_objective` (for ``+refine``)."""
+    return smooth_path_cost(data.problem, decode_theta(theta, data), temperature)
