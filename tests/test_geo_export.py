@@ -223,9 +223,10 @@ def test_inputs_route_pair_result_and_mission_record(tmp_path, scenario, waypoin
                                                  [[0, 0, 0.0], [0, 0, 0.0]]]))]
     mission = SimpleNamespace(scenario=scenario.to_dict(), plans=plans, track_xyz=waypoints,
                               track_t=np.linspace(0, 1, len(waypoints)))
-    r = route(mission)
+    r = route(mission, which="track")
     np.testing.assert_array_equal(r.waypoints, waypoints)
     np.testing.assert_array_equal(r.times_h, mission.track_t)
+    np.testing.assert_array_equal(route(mission).waypoints, waypoints[::-1])  # one plan
     assert r.discs.shape == (2, 5)  # the point threat's zero-radius discs are left out
     np.testing.assert_array_equal(route(mission, which="first").waypoints, waypoints[::-1])
     export(mission, tmp_path / "m.geojson")
@@ -235,6 +236,14 @@ def test_inputs_route_pair_result_and_mission_record(tmp_path, scenario, waypoin
     assert times == [0.0, 0.5]
     with pytest.raises(ValueError, match="which"):
         route(mission, which="middle")
+    # Two plans: the first is cut where the second took over (a warning point on its
+    # segment 3), then the second follows from there.
+    start1 = 0.5 * (waypoints[3] + waypoints[4])
+    second = np.concatenate([start1[None], waypoints[5:] + [0.0, 5.0, 0.0]])
+    two = SimpleNamespace(scenario=scenario, track_xyz=np.zeros((0, 3)), plans=[
+        SimpleNamespace(waypoints=waypoints), SimpleNamespace(waypoints=second)])
+    np.testing.assert_array_equal(route(two).waypoints,
+                                  np.concatenate([waypoints[:4], second]))
 
 
 def test_errors(tmp_path, scenario, waypoints):
@@ -329,7 +338,7 @@ def test_cli_export_mission_record(tmp_path, scenario, waypoints):
 
     mission = _mission_record(scenario, waypoints)
     mission.save(tmp_path / "rec")
-    assert _cli(["export", "--mission", str(tmp_path / "rec"), "--out",
+    assert _cli(["export", "--mission", str(tmp_path / "rec"), "--which", "track", "--out",
                  str(tmp_path / "m.geojson")]) == 0
     fc = json.loads((tmp_path / "m.geojson").read_text())
     coords = np.asarray(fc["features"][0]["geometry"]["coordinates"])
@@ -340,6 +349,9 @@ def test_cli_export_mission_record(tmp_path, scenario, waypoints):
                  str(tmp_path / "m.plan")]) == 0
     items = json.loads((tmp_path / "m.plan").read_text())["mission"]["items"]
     assert len(items) == len(waypoints)  # plan 0's waypoints
+    assert _cli(["export", "--mission", str(tmp_path / "rec"), "--out",
+                 str(tmp_path / "m.waypoints")]) == 0  # default: the route flown
+    assert len((tmp_path / "m.waypoints").read_text().splitlines()) == len(waypoints) + 2
     with pytest.raises(CliError, match="which"):
         _cli(["export", "--mission", str(tmp_path / "rec"), "--which", "5", "--out",
               str(tmp_path / "x.plan")])

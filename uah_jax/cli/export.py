@@ -6,8 +6,9 @@ Writes the path with the scenario's threats and no-fly zones as a QGroundControl
 KML file (:func:`uah_jax.export`; the format follows the suffix of ``--out`` unless
 ``--format`` is given). The path is ``--waypoints`` (a ``.npy`` array ``[m, 3]`` or a
 ``.json`` list of ``[x km, y km, z m]``, or a JSON object with a ``"waypoints"`` list),
-or a mission record folder ``--mission DIR`` (written by ``uah-jax plan``; its flown track,
-or a plan with ``--which``, and its own scenario when SCENARIO is left out), or else the
+or a mission record folder ``--mission DIR`` (written by ``uah-jax plan``; the route it flew,
+or its sampled track or one plan with ``--which``, and its own scenario when SCENARIO is
+left out), or else the
 straight S→T line with ``N`` waypoints. The scenario needs a geographic
 reference (a GeoTIFF terrain, or ``terrain.geo``); altitudes are written above mean sea
 level (``docs/model.md``, "Real-world data"). Needs the ``geo`` extra.
@@ -50,8 +51,9 @@ def add_parser(subparsers):
                    "straight S->T line")
     p.add_argument("--mission", default=None,
                    help="a mission record folder (mission.json + mission.npz) to export")
-    p.add_argument("--which", default="track",
-                   help="with --mission: track (default), first, last or a plan index")
+    p.add_argument("--which", default="route",
+                   help="with --mission: route (default: the route flown, from its plans' "
+                   "waypoints), track (as sampled), first, last or a plan index")
     p.add_argument("--format", choices=sorted(FORMATS), default=None,
                    help="override the format implied by the suffix of --out")
     p.add_argument("--n", type=int, default=20,

@@ -28,8 +28,8 @@ QGroundControl's "calculated above terrain" mode with the AMSL value alongside).
 
 The path may be given as waypoints plus the scenario, a ``(waypoints, scenario)`` pair,
 a :class:`Route`, any object with ``waypoints`` and ``scenario`` attributes, or a
-mission record (``scenario``, ``plans``, ``track_xyz``: duck-typed; by default its
-flown track). Needs pyproj (the ``geo`` extra).
+mission record (``scenario``, ``plans``, ``track_xyz``: duck-typed; by default the
+route it flew, stitched from its plans). Needs pyproj (the ``geo`` extra).
 
 References:
     QGroundControl plan file format (docs.qgroundcontrol.com, "Plan File Format");
@@ -104,7 +104,27 @@ def _mission_discs(plans) -> np.ndarray | None:
     return np.asarray(rows, np.float64).reshape((-1, 5)) if rows else None
 
 
-def route(plan_or_mission, scenario=None, *, which="track") -> Route:
+def _stitch(plans) -> np.ndarray:
+    """The route a mission flew at waypoint resolution: each plan's waypoints up to the
+    point of its polyline nearest the next plan's start (the warning point it was
+    replaced at), then the next plan from that start; the last plan in full."""
+    out = []
+    scale = np.array([1.0, 1.0, 1e-3])  # z in km for the nearest-point search
+    for p, nxt in zip(plans[:-1], plans[1:]):
+        wp = np.asarray(p.waypoints, np.float64)
+        q = np.asarray(nxt.waypoints, np.float64)[0] * scale
+        a, b = wp[:-1] * scale, wp[1:] * scale
+        d = b - a
+        t = np.clip(np.sum((q - a) * d, -1) / np.maximum(np.sum(d * d, -1), 1e-300), 0, 1)
+        k = int(np.argmin(np.sum((a + t[:, None] * d - q) ** 2, -1)))
+        out.append(wp[:k + 1])
+    out.append(np.asarray(plans[-1].waypoints, np.float64))
+    stitched = np.concatenate(out)
+    keep = np.concatenate([[True], np.any(np.diff(stitched, axis=0) != 0, axis=1)])
+    return stitched[keep]
+
+
+def route(plan_or_mission, scenario=None, *, which="route") -> Route:
     """Normalises whatever :func:`export` accepts into a :class:`Route`.
 
     Args:
@@ -113,8 +133,10 @@ def route(plan_or_mission, scenario=None, *, which="track") -> Route:
             record with ``scenario``, ``plans`` (each with ``waypoints``) and
             ``track_xyz``.
         scenario: the scenario, when ``plan_or_mission`` does not carry one.
-        which: for a mission record: ``"track"`` (the flown track; default),
-            ``"last"`` / ``"first"`` (a plan's waypoints), or a plan index.
+        which: for a mission record: ``"route"`` (default: the route it flew, stitched
+            from its plans' waypoints, each cut where the next plan took over),
+            ``"track"`` (the flown track as sampled at the control steps),
+            ``"first"`` / ``"last"`` (a plan's waypoints), or a plan index.
 
     Raises:
         ValueError: no scenario; waypoints that are not ``[m >= 2, 3]`` finite numbers;
@@ -137,13 +159,16 @@ def route(plan_or_mission, scenario=None, *, which="track") -> Route:
             wp = track
             t = np.asarray(getattr(obj, "track_t", ()), np.float64)
             times = t if t.shape == (track.shape[0],) else None
-        elif plans and (which in ("track", "last", "first") or (
+        elif which == "route" and plans:
+            wp = _stitch(plans)
+        elif plans and (which in ("last", "first") or (
                 isinstance(which, int) and -len(plans) <= which < len(plans))):
-            i = {"track": -1, "last": -1, "first": 0}.get(which, which)
+            i = {"last": -1, "first": 0}.get(which, which)
             wp = np.asarray(plans[i].waypoints, np.float64)
         else:
-            raise ValueError(f"`which` (={which!r}) must be 'track', 'first', 'last' or a "
-                             f"plan index, for a mission with {len(plans)} plan(s)")
+            raise ValueError(f"`which` (={which!r}) must be 'route', 'track', 'first', "
+                             f"'last' or a plan index, for a mission with {len(plans)} "
+                             f"plan(s) and a track of {len(track)} point(s)")
     elif hasattr(obj, "waypoints") and (hasattr(obj, "scenario") or scenario is not None):
         wp = obj.waypoints
         scn = getattr(obj, "scenario", None) if scenario is None else scenario
@@ -418,7 +443,7 @@ def _write_atomic(path: str, text: str) -> None:
 
 
 def export(plan_or_mission, path, format: str | None = None, *, scenario=None,
-           which="track", firmware: str = "px4", above_terrain: bool = False) -> str:
+           which="route", firmware: str = "px4", above_terrain: bool = False) -> str:
     """Writes a planned path (and the scenario's threats and zones) for other software.
 
     Args:
@@ -429,7 +454,8 @@ def export(plan_or_mission, path, format: str | None = None, *, scenario=None,
         format: ``"plan"``, ``"waypoints"``, ``"geojson"`` or ``"kml"``; default from
             the suffix (``.plan``, ``.waypoints``/``.mission``, ``.geojson``, ``.kml``).
         scenario: the :class:`~uah_jax.Scenario` (with a ``geo`` reference).
-        which: for a mission record: ``"track"``, ``"first"``, ``"last"`` or an index.
+        which: for a mission record: ``"route"``, ``"track"``, ``"first"``, ``"last"`` or a
+            plan index (see :func:`route`).
         firmware: ``.plan`` firmware type: ``"px4"`` (12), ``"ardupilot"`` (3),
             ``"generic"`` (0).
         above_terrain: ``.plan`` items in QGroundControl's "calculated above terrain"
