@@ -26,7 +26,14 @@ import numpy as np
 
 from uah_jax import optim
 from uah_jax.cli._common import CliError, check_out_dir, load_scenario
-from uah_jax.mission import STRATEGIES, compare_strategies, fly, optim_planner, world_keys
+from uah_jax.mission import (
+    STRATEGIES,
+    compare_strategies,
+    fly,
+    optim_planner,
+    recommended_planner,
+    world_keys,
+)
 from uah_jax.mission.record import _atomic
 
 __all__ = ["add_parser", "run"]
@@ -44,8 +51,9 @@ def add_parser(subparsers):
                               description=__doc__.split("\n\n")[0].replace("``", ""))
     p.add_argument("scenario", help="map1, map2 or a scenario .json file")
     p.add_argument("--algo", default="cts-abc-anchored",
-                   help=f"optimiser, one of {sorted(optim.ALGORITHMS)} "
-                   "(default: cts-abc-anchored)")
+                   help=f"optimiser, one of {sorted(optim.ALGORITHMS)}, or 'recommended' "
+                   "(uah_jax.plan_path; ignores --colony/--max-iter) (default: "
+                   "cts-abc-anchored)")
     p.add_argument("--strategy", default="replan",
                    help=f"one of {list(STRATEGIES)} (default: replan)")
     p.add_argument("--seed", type=int, default=0, help="seed of plans and world (default: 0)")
@@ -78,8 +86,9 @@ def run(args) -> int:
         CliError: an unknown algorithm or strategy, a bad ``--worlds``, a scenario that
             cannot be loaded or has no threats, or an output folder that cannot be written.
     """
-    if args.algo not in optim.ALGORITHMS:
-        raise CliError(f"unknown algorithm {args.algo!r}: use one of {sorted(optim.ALGORITHMS)}")
+    if args.algo not in optim.ALGORITHMS and args.algo != "recommended":
+        raise CliError(f"unknown algorithm {args.algo!r}: use one of "
+                       f"{sorted(optim.ALGORITHMS) + ['recommended']}")
     if args.strategy not in STRATEGIES:
         raise CliError(f"unknown strategy {args.strategy!r}: use one of {list(STRATEGIES)}")
     for flag, v, lo in (("--worlds", args.worlds, 0), ("--n-waypoints", args.n_waypoints, 1),
@@ -91,7 +100,8 @@ def run(args) -> int:
     if not scenario.threats:
         raise CliError(f"scenario {scenario.name!r} has no threats to fly against")
     out = check_out_dir(args.out)
-    planner = optim_planner(args.algo, colony_size=args.colony, max_iter=args.max_iter)
+    planner = recommended_planner() if args.algo == "recommended" else optim_planner(
+        args.algo, colony_size=args.colony, max_iter=args.max_iter)
     fly_options = dict(n_waypoints=args.n_waypoints,
                        forecast_options=dict(particles=args.particles))
     key = jax.random.key(args.seed)

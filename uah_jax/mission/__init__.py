@@ -13,13 +13,15 @@ from uah_jax.mission.driver import (
     exposure_of,
     fly,
     optim_planner,
+    recommended_planner,
 )
 from uah_jax.mission.evaluate import compare_strategies, evaluate_plans, world_keys
 from uah_jax.mission.exposure import Exposure, exposure
 from uah_jax.mission.record import Mission, PlanRecord, plan_label
 
 __all__ = [
-    "fly", "STRATEGIES", "PlanOutcome", "optim_planner", "default_forecast_options",
+    "fly", "STRATEGIES", "PlanOutcome", "optim_planner", "recommended_planner",
+    "default_forecast_options",
     "exposure_of", "evaluate_plans", "compare_strategies", "world_keys", "Exposure",
     "exposure", "Mission", "PlanRecord", "plan_label",
 ]

@@ -27,7 +27,8 @@ warnings + replanning); ``"static-replan"``: static threats at the newest observ
 replanning whenever the rest of the plan enters one.
 
 The planner is a parameter: any ``planner(key, problem) -> PlanOutcome`` (see
-:func:`optim_planner`, the default, around :func:`uah_jax.optim.solve`).
+:func:`optim_planner`, the default, around :func:`uah_jax.optim.solve`, and
+:func:`recommended_planner` around :func:`uah_jax.plan_path`).
 """
 
 from __future__ import annotations
@@ -53,7 +54,8 @@ from uah_jax.threats.field import StaticField
 from uah_jax.threats.motion import ThreatState, initial_states
 from uah_jax.threats.slots import threat_slots
 
-__all__ = ["fly", "STRATEGIES", "PlanOutcome", "optim_planner", "default_forecast_options"]
+__all__ = ["fly", "STRATEGIES", "PlanOutcome", "optim_planner", "recommended_planner",
+           "default_forecast_options"]
 
 #: The strategies :func:`fly` compares (``docs/model.md``, replanning driver).
 STRATEGIES = ("static", "predict", "replan", "static-replan")
@@ -96,6 +98,25 @@ def optim_planner(algo: str = "cts-abc-anchored", *, objective=path_objective,
         return PlanOutcome(r.best_x, r.history, r.converged_at, r.n_evals)
 
     planner.algo = algo
+    planner.options = dict(options)
+    return planner
+
+
+def recommended_planner(**options) -> Callable:
+    """A planner around the recommended :func:`uah_jax.plan_path` (its options:
+    ``colony_size``, ``max_evals``, ``restarts``, ...).
+
+    Returns:
+        ``planner(key, problem) -> PlanOutcome`` (iterations to converge from its
+        history, as :func:`uah_jax.optim.converged_at`).
+    """
+    from uah_jax.plan import plan_path
+
+    def planner(key, problem):
+        r = plan_path(key, problem, **options)
+        return PlanOutcome(r.E, r.history, optim.converged_at(r.history), r.n_evals)
+
+    planner.algo = "plan_path"
     planner.options = dict(options)
     return planner
 
