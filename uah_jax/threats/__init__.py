@@ -1,13 +1,20 @@
 """Ground threats: the motion model, Monte Carlo forecasts, no-fly zones, distance fields,
 and the fields the cost consumes (static and gridded)."""
 
-from uah_jax.threats._forecast import Forecast, ForecastConfig, default_horizon, forecast
+from uah_jax.threats._forecast import (
+    Forecast,
+    ForecastConfig,
+    ForecastParams,
+    default_horizon,
+    forecast,
+)
 from uah_jax.threats.diffusion import diffuse, diffusion_kernel
 from uah_jax.threats.disc_field import DiscField, disc_field
 from uah_jax.threats.distance import distance_transform, distance_transform_full
 from uah_jax.threats.field import StaticField, ThreatField, static_field
 from uah_jax.threats.grid_field import GridField
 from uah_jax.threats.motion import (
+    SPEED_MODELS,
     StepInfo,
     StepParams,
     ThreatState,
@@ -23,13 +30,14 @@ from uah_jax.threats.polygons import (
     scenario_field,
     stack_fields,
 )
+from uah_jax.threats.slots import ThreatSlots, threat_slots
 from uah_jax.threats.zones import hdr_threshold, no_fly_zones, zone_boundary
 
 __all__ = [
     "StaticField", "ThreatField", "static_field",
-    "ThreatState", "StepParams", "StepInfo", "step", "step_params", "initial_states",
-    "Forecast", "ForecastConfig", "forecast", "default_horizon", "GridField", "DiscField",
-    "disc_field",
+    "SPEED_MODELS", "ThreatState", "StepParams", "StepInfo", "step", "step_params",
+    "initial_states", "Forecast", "ForecastConfig", "ForecastParams", "forecast",
+    "default_horizon", "GridField", "DiscField", "disc_field", "ThreatSlots", "threat_slots",
     "diffusion_kernel", "diffuse", "hdr_threshold", "no_fly_zones", "zone_boundary",
     "distance_transform", "distance_transform_full",
     "PolygonField", "StackedField", "polygon_field", "stack_fields", "add_zones",
