@@ -143,11 +143,9 @@ def _heights(h=6, w=9):
     return (100.0 + 10.0 * i + j).astype(np.float32)  # rises to the north and east
 
 
-@pytest.mark.parametrize("south_up", [False, True])
-@pytest.mark.parametrize("matrix", [False, True])
+# A south-up file needs ModelTransformationTag (a positive row step).
+@pytest.mark.parametrize("south_up, matrix", [(False, False), (False, True), (True, True)])
 def test_generated_geotiff_orientation(tmp_path, south_up, matrix):
-    if south_up and not matrix:
-        pytest.skip("a south-up file needs ModelTransformationTag (positive row step)")
     z = _heights()
     path = tmp_path / "dem.tif"
     _write(path, z, south_up=south_up, matrix=matrix)
