@@ -19,7 +19,6 @@ shapely = pytest.importorskip("shapely")
 pytest.importorskip("pyproj")
 
 DEM = Path(__file__).parents[2] / "shared" / "data" / "spso_christmas_terrain.tif"
-needs_dem = pytest.mark.skipif(not DEM.exists(), reason=f"real DEM not found at {DEM}")
 
 GEO = Geo.local(-33.86, 151.21, at_km=(50.0, 50.0))
 
@@ -178,8 +177,11 @@ def test_stacked_field_and_cost_honour_zones():
 # The real DEM: a zone from GeoJSON, planned around
 # ---------------------------------------------------------------------------------------
 
-@needs_dem
-def test_planned_path_clears_a_geojson_zone_on_the_real_dem(tmp_path):
+@pytest.fixture(scope="module")
+def dem_zone():
+    """A scenario on the real DEM whose GeoJSON zone blocks the straight S->T line."""
+    if not DEM.exists():
+        pytest.skip(f"real DEM not found at {DEM}")
     from uah_jax.geo import read_geotiff
 
     geo = read_geotiff(DEM).geo
@@ -192,25 +194,40 @@ def test_planned_path_clears_a_geojson_zone_on_the_real_dem(tmp_path):
     tlat, tlon = geo.to_latlon(4.9, 2.2)
     s = geo_scenario(DEM, gj, start=(float(slat), float(slon)),
                      target=(float(tlat), float(tlon)))
+    problem = uah_jax.make_problem(s, field=scenario_field(s), n_waypoints=10)
+    return s, problem
+
+
+def test_zone_distance_on_the_real_dem_equals_shapely(dem_zone):
+    s, problem = dem_zone
     (zone,) = s.zones
-    # The distance field against shapely, within half a cell.
-    field = scenario_field(s)
     rng = np.random.default_rng(0)
     x, y = rng.uniform(0, 5.22, 2000), rng.uniform(0, 4.39, 2000)
-    d2, _ = field.sample(jnp.asarray(x, jnp.float32), jnp.asarray(y, jnp.float32),
-                         jnp.zeros(2000))
+    d2, _ = problem.field.sample(jnp.asarray(x, jnp.float32), jnp.asarray(y, jnp.float32),
+                                 jnp.zeros(2000))
     ref = shapely.distance(shapely.Polygon(zone.polygons[0][0]), shapely.points(x, y))
     assert np.max(np.abs(np.sqrt(np.asarray(d2[-1], np.float64)) - ref)) < 0.5 * s.cell_km
-    # Plan with a registry optimiser; the path must be clear of the zone and feasible.
-    problem = uah_jax.make_problem(s, field=field, n_waypoints=10)
     assess = jax.jit(uah_jax.assess)
     assert not bool(assess(problem, uah_jax.straight_line(problem)).clear)
+
+
+def test_registry_optimiser_clears_the_zone_on_the_real_dem(dem_zone, tmp_path):
+    s, problem = dem_zone
     res = uah_jax.optim.solve("cts-abc-anchored", jax.random.key(0), uah_jax.path_objective,
                               problem.lower, problem.upper, data=problem, max_iter=150)
-    a = assess(problem, res.best_x)
+    a = jax.jit(uah_jax.assess)(problem, res.best_x)
     assert bool(a.clear), np.asarray(a.closest)
     assert bool(a.success)
-    # And it exports.
     wp = np.asarray(uah_jax.decode(problem, res.best_x))
     uah_jax.export(wp, tmp_path / "m.plan", scenario=s)
     assert (tmp_path / "m.plan").stat().st_size > 0
+
+
+def test_plan_path_clears_the_zone_on_the_real_dem(dem_zone, tmp_path):
+    s, problem = dem_zone
+    r = uah_jax.plan_path(jax.random.key(1), problem, max_evals=6000)
+    assert bool(r.assessment.clear), np.asarray(r.assessment.closest)
+    assert bool(r.assessment.success)
+    uah_jax.export(r, tmp_path / "m.waypoints", scenario=s)  # a PlanResult exports as is
+    lines = (tmp_path / "m.waypoints").read_text().splitlines()
+    assert len(lines) == len(np.asarray(r.waypoints)) + 2
