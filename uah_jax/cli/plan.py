@@ -8,8 +8,9 @@ assessment of every plan and the mission's true exposure, and writes into ``--ou
 (default ``./uah_out/``): ``mission.json`` + ``mission.npz`` (the record, loadable with
 :meth:`uah_jax.Mission.load`), ``<name>_mission3d.png`` (Figs. 22/27),
 ``<name>_replanning.png`` (Figs. 21/26) and ``<name>_convergence.png`` (Figs. 23/28).
-With ``--worlds N`` (> 0) it then compares the four strategies on the same true worlds
-(replanning strategies over N worlds, fixed plans over max(N, 1000)), prints their
+With ``--worlds N`` (default 1; 0 skips it) it then compares the four strategies on
+the same true worlds (replanning strategies over N worlds, fixed plans over
+max(N, 1000)), prints their
 exposure and writes ``strategies.json`` and ``<name>_exposure.png``. Ctrl-C stops the
 flight and still writes a valid record of what was flown (exit status 130).
 """
@@ -57,9 +58,10 @@ def add_parser(subparsers):
     p.add_argument("--strategy", default="replan",
                    help=f"one of {list(STRATEGIES)} (default: replan)")
     p.add_argument("--seed", type=int, default=0, help="seed of plans and world (default: 0)")
-    p.add_argument("--worlds", type=int, default=0,
+    p.add_argument("--worlds", type=int, default=1,
                    help="compare the four strategies over this many true worlds "
-                   "(default: 0, no comparison)")
+                   "(the replanning ones; fixed plans over max(N, 1000)); 0: no comparison "
+                   "(default: 1, the mission's own world)")
     p.add_argument("--out", default="uah_out", help="output folder (default: uah_out)")
     p.add_argument("--n-waypoints", type=int, default=16, dest="n_waypoints",
                    help="waypoints n of every plan (default: 16)")
@@ -139,7 +141,8 @@ def run(args) -> int:
             sys.stderr.write("comparing the strategies ...\n")
             cmp = compare_strategies(
                 key, scenario, worlds=args.worlds, fixed_worlds=max(args.worlds, 1000),
-                seed=args.seed, planner=planner, **fly_options,
+                seed=args.seed, planner=planner, flown={args.strategy: mission},
+                **fly_options,
                 progress=lambda s, i, n: (sys.stderr.write(f"\r{s}: world {i}/{n}"),
                                           sys.stderr.flush()))
             sys.stderr.write("\n")

@@ -30,8 +30,10 @@ __all__ = ["evaluate_plans", "compare_strategies", "world_keys"]
 
 
 def world_keys(seed: int, n: int):
-    """``[n]`` world keys from one seed (the benchmark's and the CLI's worlds)."""
-    return jax.random.split(jax.random.fold_in(jax.random.key(seed), 0x3011D), n)
+    """``[n]`` world keys from one seed (the benchmark's and the CLI's worlds); key ``i``
+    does not depend on ``n``."""
+    base = jax.random.fold_in(jax.random.key(seed), 0x3011D)
+    return jax.vmap(lambda i: jax.random.fold_in(base, i))(jnp.arange(n, dtype=jnp.uint32))
 
 
 @functools.partial(jax.jit, static_argnames=("substeps",))
@@ -85,13 +87,15 @@ def evaluate_plans(world_keys, scenario: Scenario, plans, *, control_slices: int
 
 def compare_strategies(key, scenario: Scenario, *, worlds: int = 20,
                        fixed_worlds: int = 1000, seed: int = 0, strategies=STRATEGIES,
-                       progress=None, **fly_options) -> dict:
+                       progress=None, flown=None, **fly_options) -> dict:
     """The strategies' true exposure, path length and compute time on the same worlds.
 
     Replanning strategies fly ``worlds`` worlds one by one; the fixed-plan strategies
     plan once (their plan does not depend on the world) and are scored over
     ``fixed_worlds`` worlds with :func:`evaluate_plans` (the first ``worlds`` of which are
-    the replanning strategies' worlds).
+    the replanning strategies' worlds). ``flown`` may hold missions already flown with
+    the same ``key`` and options in world 0 (``world_keys(seed, n)[0]``), by strategy;
+    they are reused instead of flown again.
 
     Returns:
         ``{strategy: {"worlds", "mean_time_min", "mean_distance_km", "frac_exposed",
@@ -100,10 +104,17 @@ def compare_strategies(key, scenario: Scenario, *, worlds: int = 20,
     n_all = max(worlds, fixed_worlds)
     wk = world_keys(seed, n_all)
     res = {}
+    flown = dict(flown or {})
+
+    def fly_in(strat, i):
+        if i == 0 and strat in flown:
+            return flown[strat]
+        return fly(key, scenario, strategy=strat, world_key=wk[i], **fly_options)
+
     for strat in strategies:
         t0 = time.perf_counter()
         if strat in ("static", "predict"):
-            m = fly(key, scenario, strategy=strat, world_key=wk[0], **fly_options)
+            m = fly_in(strat, 0)
             cs = m.options["control_slices"]
             dt = m.options["forecast_options"].get("dt_h", 2.0 / 60.0)
             sm = m.options["forecast_options"].get("speed_model", "recover")
@@ -115,11 +126,11 @@ def compare_strategies(key, scenario: Scenario, *, worlds: int = 20,
                               mean_distance_km=float(e["distance_km"].mean()),
                               frac_exposed=float(e["any"].mean()),
                               path_length_km=float(e["length_km"]), compute_s=plan_s,
-                              eval_s=time.perf_counter() - t0 - m.timings["total"])
+                              eval_s=time.perf_counter() - t0)
         else:
             tt, dd, ln, cs_ = [], [], [], []
             for i in range(worlds):
-                m = fly(key, scenario, strategy=strat, world_key=wk[i], **fly_options)
+                m = fly_in(strat, i)
                 tt.append(m.exposure["time_h"])
                 dd.append(m.exposure["distance_km"])
                 ln.append(m.path_length_km)
