@@ -3,9 +3,11 @@ picture of the scenario.
 
 Prints the scenario's size, then the cost breakdown (eq. 19: f1, f2, f3 and the
 penalties g1–g3, each with its weight) of the straight S→T line with ``N`` waypoints
-(:func:`uah_jax.straight_line`), and writes ``DIR/<name>_show.png``: the terrain, the
-threats' R_max circles, S, T, the line and its altitude profile
-(:func:`uah_jax.plot.plot_scenario`). The cost model is described in ``docs/model.md`` §5.
+(:func:`uah_jax.straight_line`) and whether it is safe and flyable
+(:func:`uah_jax.assess`: violations, closest approach to each threat), and writes
+``DIR/<name>_show.png``: the terrain, the threats' R_max circles, S, T, the line and its
+altitude profile (:func:`uah_jax.plot.plot_scenario`). The cost model is described in
+``docs/model.md`` §5.
 """
 
 from __future__ import annotations
@@ -61,6 +63,14 @@ def run(args) -> int:
     print(f"straight S->T line, n = {args.n} waypoints, "
           f"segment_samples = {problem.segment_samples}:")
     print(format_terms(problem, terms, total))
+    a = uah_jax.assess(problem, E)
+    verdict = "safe and flyable" if bool(a.success) else "NOT safe"
+    print(f"assessment: {verdict} (feasible: {bool(a.feasible)}, clear of every R_max: "
+          f"{bool(a.clear)}; yaw/pitch/collision violations: {int(a.yaw_violations)}/"
+          f"{int(a.pitch_violations)}/{int(a.collisions)} points)")
+    for t, gap, hits in zip(scenario.threats, np.asarray(a.closest), np.asarray(a.intrusions)):
+        print(f"  {t.kind:<8} at ({t.x:g}, {t.y:g}) km: closest approach "
+              f"{gap:+.1f} km from R_max {t.radius_km:g} km, {int(hits)} points inside")
     waypoints = np.asarray(uah_jax.decode(problem, E))
     fig = plot_scenario(scenario, paths=[waypoints], labels=["straight S→T line"])
     path = write_png(fig, os.path.join(args.out, f"{scenario.name}_show.png"))
