@@ -183,24 +183,21 @@ def _run_registry(name, problem, keys, evals, devices, chunk_size) -> Batch:
 
 
 def _run_planner(problem, keys, evals) -> Batch:
+    """:func:`uah_jax.plan_paths` at ``max_evals=evals``. Its history is per colony
+    iteration; the curve spreads it evenly over the evaluations spent (an approximation
+    of the x axis: every iteration of a colony costs about the same)."""
     import uah_jax
+    from uah_jax.optim import converged_at
 
     fn = functools.partial(uah_jax.plan_paths, keys, problem.problem, max_evals=int(evals))
     r, sec, comp = _timed_twice(fn)
-    hist = np.asarray(r.history)
+    hist = np.asarray(r.history, np.float64)
     n_evals = np.asarray(r.n_evals)
-    counts = np.linspace(0, 1, hist.shape[1])[None, :] * n_evals[:, None]
+    counts = np.linspace(1.0 / hist.shape[1], 1.0, hist.shape[1])[None, :] * n_evals[:, None]
     grid = eval_grid(evals)
-    conv = getattr(r, "converged_at", None)
-    if conv is None:
-        from uah_jax.optim import converged_at
-
-        conv = converged_at(hist)
-    return Batch(np.asarray(r.f if hasattr(r, "f") else r.best_f, np.float64),
-                 np.asarray(r.E if hasattr(r, "E") else r.best_x),
-                 on_grid(counts, hist, grid), grid, n_evals,
-                 np.asarray(getattr(r, "n_grads", np.zeros_like(n_evals))),
-                 np.asarray(conv), sec, comp)
+    return Batch(np.asarray(r.cost, np.float64), np.asarray(r.E),
+                 on_grid(counts, hist, grid), grid, n_evals, np.asarray(r.n_grads),
+                 np.asarray(converged_at(hist)), sec, comp)
 
 
 # ------------------------------------------------------------------------------ evosax
