@@ -84,6 +84,17 @@ def plot_replanning(mission, heights, *, ax=None):
         ax.plot(wp[:, 0], wp[:, 1], "o", color=_WARN, mec="k", ms=7,
                 label=f"collision warning points ({len(wp)})")
     txy = np.asarray(mission.threat_xy)
+    if mission.plans and mission.plans[0].field_kind == "forecast":
+        zd = np.asarray(mission.plans[0].zone_disc)  # [K, S, 3]
+        picks = sorted({0, zd.shape[1] // 2, zd.shape[1] - 1})
+        for k in range(zd.shape[0]):
+            _, c = threat_label(k, mission.kinds)
+            for j, sl in enumerate(picks):
+                cx, cy, rz = zd[k, sl]
+                if rz > 0:
+                    ax.add_patch(plt.Circle((cx, cy), rz, color=c, alpha=0.12, lw=0,
+                                            label="pre-plan forecast zones (start, middle, "
+                                            "end)" if k == 0 and j == 0 else None))
     for k in range(txy.shape[0]):
         lab, c = threat_label(k, mission.kinds)
         r = float(mission.radius[k])
