@@ -13,6 +13,9 @@ Commands:
 * ``uah-jax bench [--problems ...] [--algos ...] [--seeds N] [--evals E] [--out DIR]``:
   the many-seed comparison study at an equal budget, resumable
   (:mod:`uah_jax.cli.bench`).
+* ``uah-jax export [SCENARIO] --out FILE [--waypoints W | --mission DIR]``: a path or a
+  flown mission as a QGroundControl ``.plan``, ArduPilot ``.waypoints``, GeoJSON or KML
+  (:mod:`uah_jax.cli.export`).
 
 ``SCENARIO`` is a preset name (``map1``, ``map2``) or a scenario JSON file. A user error
 (a missing or invalid file, a bad option value, an unwritable output folder) prints one
@@ -29,13 +32,13 @@ from __future__ import annotations
 import argparse
 import sys
 
-from uah_jax.cli import bench, forecast, plan, show
+from uah_jax.cli import bench, export, forecast, plan, show
 from uah_jax.cli._common import CliError, one_line
 
 __all__ = ["main", "build_parser", "COMMANDS"]
 
 #: The command modules, in the order ``uah-jax --help`` lists them.
-COMMANDS = (show, forecast, plan, bench)
+COMMANDS = (show, forecast, plan, bench, export)
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -17,7 +17,7 @@ import numpy as np
 
 from uah_jax.scenario import CostParams, Scenario, UAHParams
 from uah_jax.terrain import Terrain
-from uah_jax.threats.field import static_field
+from uah_jax.threats.polygons import scenario_field
 
 __all__ = ["Problem", "make_problem", "decode", "straight_line", "G_ACCEL"]
 
@@ -102,7 +102,9 @@ def make_problem(scenario: Scenario, field=None, n_waypoints: int = 20, *,
 
     Args:
         scenario: a :class:`~uah_jax.Scenario`.
-        field: a threat field; default :func:`~uah_jax.static_field` of the scenario.
+        field: a threat field; default the scenario's static threats and no-fly zones
+            (:func:`~uah_jax.scenario_field`: :func:`~uah_jax.static_field` when it has
+            no zones).
         n_waypoints: n, the number of free waypoints (E has 2n entries).
         segment_samples: points sampled inside each of the n+1 segments for the threat
             and collision terms, each weighted ``1/segment_samples`` (docs/model.md §5.2);
@@ -151,7 +153,7 @@ def make_problem(scenario: Scenario, field=None, n_waypoints: int = 20, *,
 
     terrain = scenario.terrain_model()
     if field is None:
-        field = static_field(scenario)
+        field = scenario_field(scenario)
     v_ms = uah.speed_kmh / 3.6
     max_turn = math.pi if uah.max_turn_deg is None else math.radians(uah.max_turn_deg)
     d_min = 0.5 * scenario.cell_km if cost.d_min_km is None else cost.d_min_km
