@@ -49,7 +49,7 @@ class Mutation:
 M = Mutation
 _COST = ("tests/test_cost.py",)
 _MOVES = ("tests/test_optim_moves.py",)
-_MOTION = ("tests/test_motion.py", "tests/test_motion_steps.py")
+_MOTION = ("tests/test_motion_steps.py", "tests/test_motion.py")
 
 MUTATIONS: tuple[Mutation, ...] = (
     # --- cost (eqs. 19-37) ---------------------------------------------------------
@@ -153,7 +153,8 @@ MUTATIONS: tuple[Mutation, ...] = (
     # --- planner quality --------------------------------------------------------------
     M("assess-clear-waypoints-only", "uah_jax/plan/assess.py",
       "clear = ~jnp.any(inside)",
-      "clear = ~jnp.any(inside[:, :problem.n_waypoints])", ("tests/test_assess.py",),
+      "clear = ~jnp.any(inside[:, :problem.n_waypoints])",
+      ("tests/test_assess_segments.py", "tests/test_assess.py"),
       "assess: 'clear' ignores the points inside segments"),
 )
 
