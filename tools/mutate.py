@@ -156,6 +156,16 @@ MUTATIONS: tuple[Mutation, ...] = (
       "clear = ~jnp.any(inside[:, :problem.n_waypoints])",
       ("tests/test_assess_segments.py", "tests/test_assess.py"),
       "assess: 'clear' ignores the points inside segments"),
+    M("encoding-harmonics-from-0", "uah_jax/plan/encodings.py",
+      "np.sin(np.pi * np.arange(1, H + 1)[:, None] * s[None, :])",
+      "np.sin(np.pi * np.arange(0, H)[:, None] * s[None, :])", ("tests/test_plan.py",),
+      "sine encoding: harmonics h = 0..H-1 (h = 0 is a dead coefficient)"),
+    # --- replanning driver ----------------------------------------------------------
+    M("warning-at-half-radius", "uah_jax/mission/driver.py",
+      "hits = jnp.any((d2 <= r2) & field.active[:, None] & valid[None, :], axis=1)",
+      "hits = jnp.any((d2 <= 0.25 * r2) & field.active[:, None] & valid[None, :], axis=1)",
+      ("tests/test_mission.py",),
+      "warning check: the rest of the plan warns only within R_max / 2"),
 )
 
 
