@@ -1,4 +1,4 @@
-"""The ground-threat motion model (SPEC §3, eqs. 2–16) against the equations.
+"""The ground-threat motion model (eqs. 2–16; docs/model.md) against the equations.
 
 Frequencies are compared with binomial tolerances: |f - p| <= 5 sqrt(p (1 - p) / N).
 """
