@@ -321,12 +321,21 @@ def test_vmap_over_tau1_is_one_program_and_equals_the_loop(key):
 
 
 def test_vmap_over_limit(key):
-    limits = jnp.asarray([0, 3, 100])
-    f = jax.vmap(lambda lim: optim.solve("abc", key, testfns.sphere, LOWER, UPPER, data=SHIFT,
-                                         colony_size=SN, max_iter=ITERS, limit=lim))
-    r = f(limits)
+    """``limit`` vmapped: 0 fires the one ABC scout every iteration, a limit no trial
+    counter can reach in ITERS iterations (at most 1 + SN tries per iteration) never fires,
+    and each row equals a plain solve at that limit."""
+    limits = jnp.asarray([0, 5, 1000])
+
+    def one(lim):
+        return optim.solve("abc", key, testfns.sphere, LOWER, UPPER, data=SHIFT,
+                           colony_size=SN, max_iter=ITERS, limit=lim)
+
+    r = jax.vmap(one)(limits)
     scouts = np.asarray(r.info.n_scouts).sum(axis=1)
-    assert scouts[0] > scouts[1] >= scouts[2] == 0  # limit 0 fires a scout every iteration
+    assert scouts[0] == ITERS and scouts[2] == 0
+    for i, lim in enumerate((0, 5, 1000)):
+        np.testing.assert_array_equal(np.asarray(r.info.n_scouts[i]),
+                                      np.asarray(one(lim).info.n_scouts))
 
 
 # ------------------------------------------------------------------------ the init hook
