@@ -11,7 +11,8 @@ import pytest
 from uah_jax.mission import Mission
 from uah_jax.scenario import Scenario, TerrainSpec, Threat
 
-FAST = ["--particles", "16", "--n-waypoints", "4", "--colony", "8", "--max-iter", "8"]
+FAST = ["--algo", "cts-abc-anchored", "--particles", "16", "--n-waypoints", "4", "--colony",
+        "8", "--max-iter", "8"]
 
 
 def _scenario(path, size_x=60.0, cell=1.0):
@@ -50,6 +51,8 @@ def test_plan_writes_record_and_pictures(tmp_path):
     ("algo", "unknown algorithm 'nope'"),
     ("strategy", "unknown strategy 'sideways'"),
     ("out", "is an existing file"),
+    ("export-format", "use a .plan, .waypoints, .geojson or .kml file"),
+    ("export-geo", "--export needs a georeferenced scenario"),
 ])
 def test_plan_bad_input_one_line_exit_2(tmp_path, case, match):
     sc = _scenario(tmp_path / "s.json")
@@ -58,7 +61,9 @@ def test_plan_bad_input_one_line_exit_2(tmp_path, case, match):
     (tmp_path / "file").write_text("x")
     args = {"missing": [str(tmp_path / "nope.json")], "invalid": [str(bad)],
             "algo": [sc, "--algo", "nope"], "strategy": [sc, "--strategy", "sideways"],
-            "out": [sc, "--out", str(tmp_path / "file")]}[case]
+            "out": [sc, "--out", str(tmp_path / "file")],
+            "export-format": [sc, "--export", str(tmp_path / "m.txt")],
+            "export-geo": [sc, "--export", str(tmp_path / "m.plan")]}[case]
     if case != "out":
         args += ["--out", str(tmp_path / "o")]
     r = _run(args, timeout=120)
@@ -88,3 +93,27 @@ def test_ctrl_c_mid_flight_leaves_a_loadable_record(tmp_path):
     assert m.status == "interrupted"
     assert 3 <= len(m.track_t) and m.track_t[-1] < 196.0 / 200.0
     assert len(m.plans) >= 1
+
+
+def test_plan_export_writes_a_qgroundcontrol_plan(tmp_path):
+    """``--export FILE.plan`` on a georeferenced scenario writes the flown route."""
+    import json
+
+    from uah_jax.geo import Geo
+
+    path = tmp_path / "geo.json"
+    sc = Scenario(name="tinygeo", bounds=(0.0, 60.0, 0.0, 60.0, 0.0, 1000.0),
+                  start=(2.0, 30.0, 300.0), target=(58.0, 30.0, 300.0), cell_km=1.0,
+                  terrain=TerrainSpec(style="flat", geo=Geo.local(47.0, 8.0, at_km=(30, 30))),
+                  threats=(Threat("gun", 30.0, 18.0, heading_deg=90, radius_km=8.0),))
+    sc.to_json(path)
+    plan = tmp_path / "m.plan"
+    r = _run([str(path), "--out", str(tmp_path / "out"), "--worlds", "0", "--export",
+              str(plan), *FAST])
+    assert r.returncode == 0, r.stderr
+    data = json.loads(plan.read_text())
+    assert data["fileType"] == "Plan"
+    items = data["mission"]["items"]
+    assert items[0]["command"] == 22 and all(i["command"] == 16 for i in items[1:])
+    lat, lon = items[-1]["params"][4:6]
+    assert abs(lat - 47.0) < 0.5 and abs(lon - 8.0) < 0.5  # near the map's centre

@@ -25,6 +25,7 @@ import time
 import jax
 import numpy as np
 
+import uah_jax
 from uah_jax import optim
 from uah_jax.cli._common import CliError, check_out_dir, load_scenario
 from uah_jax.mission import (
@@ -51,10 +52,10 @@ def add_parser(subparsers):
     p = subparsers.add_parser("plan", help="fly a mission (predict, plan, warn, replan)",
                               description=__doc__.split("\n\n")[0].replace("``", ""))
     p.add_argument("scenario", help="map1, map2 or a scenario .json file")
-    p.add_argument("--algo", default="cts-abc-anchored",
-                   help=f"optimiser, one of {sorted(optim.ALGORITHMS)}, or 'recommended' "
-                   "(uah_jax.plan_path; ignores --colony/--max-iter) (default: "
-                   "cts-abc-anchored)")
+    p.add_argument("--algo", default="recommended",
+                   help="'recommended' (uah_jax.plan_path: safe, flyable plans; ignores "
+                   f"--colony/--max-iter) or a registry optimiser, one of "
+                   f"{sorted(optim.ALGORITHMS)} (default: recommended)")
     p.add_argument("--strategy", default="replan",
                    help=f"one of {list(STRATEGIES)} (default: replan)")
     p.add_argument("--seed", type=int, default=0, help="seed of plans and world (default: 0)")
@@ -63,6 +64,10 @@ def add_parser(subparsers):
                    "(the replanning ones; fixed plans over max(N, 1000)); 0: no comparison "
                    "(default: 1, the mission's own world)")
     p.add_argument("--out", default="uah_out", help="output folder (default: uah_out)")
+    p.add_argument("--export", default=None, metavar="FILE",
+                   help="also write the flown route as a mission file: .plan "
+                   "(QGroundControl), .waypoints (ArduPilot), .geojson or .kml (needs a "
+                   "georeferenced scenario or the 'geo' extra for lat/lon)")
     p.add_argument("--n-waypoints", type=int, default=16, dest="n_waypoints",
                    help="waypoints n of every plan (default: 16)")
     p.add_argument("--particles", type=int, default=256,
@@ -102,6 +107,15 @@ def run(args) -> int:
     if not scenario.threats:
         raise CliError(f"scenario {scenario.name!r} has no threats to fly against")
     out = check_out_dir(args.out)
+    if args.export:
+        suffix = os.path.splitext(args.export)[1].lower()
+        if suffix not in (".plan", ".waypoints", ".mission", ".geojson", ".kml"):
+            raise CliError(f"--export {args.export!r}: use a .plan, .waypoints, .geojson or "
+                           ".kml file")
+        if scenario.geo is None:
+            raise CliError(f"--export needs a georeferenced scenario (a GeoTIFF terrain, or "
+                           f"TerrainSpec(geo=uah_jax.Geo.local(lat, lon))); {scenario.name!r} "
+                           "has none")
     planner = recommended_planner() if args.algo == "recommended" else optim_planner(
         args.algo, colony_size=args.colony, max_iter=args.max_iter)
     fly_options = dict(n_waypoints=args.n_waypoints,
@@ -116,6 +130,12 @@ def run(args) -> int:
         mission.save(out)
     except OSError as e:
         raise CliError(f"cannot write the mission record to {out!r}: {e.strerror or e}") from None
+    if args.export:
+        try:
+            written = uah_jax.export(mission, args.export, scenario=scenario)
+        except (ImportError, ValueError, OSError) as e:
+            raise CliError(f"cannot export to {args.export!r}: {e}") from None
+        print(f"wrote {written or args.export}")
     interrupted = mission.status == "interrupted"
     try:
         print(f"scenario {scenario.name}: strategy {args.strategy}, algorithm {args.algo}, "
