@@ -343,7 +343,7 @@ def test_vmap_over_limit(key):
 
 def _shifted_init(key, lower, upper, colony_size, data):
     """A colony around the (traced) shift, for the hook tests."""
-    return data + 0.1 * jax.random.normal(key, (colony_size, lower.shape[0]))
+    return data[None, :] + 0.1 * jax.random.normal(key, (colony_size, lower.shape[0]))
 
 
 def test_default_init_is_eq38_bit_for_bit(key):
