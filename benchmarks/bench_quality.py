@@ -138,7 +138,10 @@ def evosax_row(peer, problem, encoded):
 
 
 def rows_for(name, problem, disc, have_evosax):
-    rows = []
+    rows = [("planner (default)", "planner", *planner_row(problem))]
+    if disc is not None:
+        rows.append(("planner (search disc_field, exact J)", "planner",
+                     *planner_row(problem, disc)))
     for algo in optim.ALGORITHMS:
         rows.append((f"{algo} [paper: SN 50, 200 it]", "paper",
                      *registry_row(algo, problem, False, max_iter=ITERS)))
@@ -155,10 +158,6 @@ def rows_for(name, problem, disc, have_evosax):
                 tag = "enc" if encoded else "E"
                 rows.append((f"{peer} [{tag}, 20k]", "peer",
                              *evosax_row(peer, problem, encoded)))
-    rows.append(("planner (default)", "planner", *planner_row(problem)))
-    if disc is not None:
-        rows.append(("planner (search disc_field, exact J)", "planner",
-                     *planner_row(problem, disc)))
     return rows
 
 
