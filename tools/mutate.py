@@ -151,7 +151,7 @@ MUTATIONS: tuple[Mutation, ...] = (
       "better = allowed & (fv < state.f)", "better = allowed & (fv <= state.f)", _MOVES,
       "greedy selection accepts ties (resets the trial counter)"),
     # --- planner quality --------------------------------------------------------------
-    M("assess-clear-waypoints-only", "uah_jax/plan/assess.py",
+    M("assess-clear-waypoints-only", "uah_jax/plan/_assess.py",
       "clear = ~jnp.any(inside)",
       "clear = ~jnp.any(inside[:, :problem.n_waypoints])",
       ("tests/test_assess_segments.py", "tests/test_assess.py"),

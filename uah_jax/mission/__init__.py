@@ -6,6 +6,7 @@ record (Tables 5–6 via :meth:`Mission.table`, ``save``/``load``);
 :func:`compare_strategies` puts the four strategies side by side.
 """
 
+from uah_jax.mission._exposure import Exposure, exposure
 from uah_jax.mission.driver import (
     STRATEGIES,
     PlanOutcome,
@@ -16,7 +17,6 @@ from uah_jax.mission.driver import (
     recommended_planner,
 )
 from uah_jax.mission.evaluate import compare_strategies, evaluate_plans, world_keys
-from uah_jax.mission.exposure import Exposure, exposure
 from uah_jax.mission.record import Mission, PlanRecord, plan_label
 
 __all__ = [

@@ -18,7 +18,7 @@
    and time reach the compiled solve as data, so nothing recompiles;
 5. stop at T (or at ``max_steps``); the :class:`~uah_jax.mission.Mission` record holds
    every plan, warning, cost breakdown, the flown track, the true threat tracks and the
-   **true exposure** (:mod:`uah_jax.mission.exposure`).
+   **true exposure** (:mod:`uah_jax.mission._exposure`).
 
 Strategies (same world key → same true threats):
 ``"static"``: plan once against the threats' initial positions as static threats;
@@ -45,7 +45,7 @@ import numpy as np
 from uah_jax import optim
 from uah_jax.cost import decode, make_problem, path_objective
 from uah_jax.mission import world as _world
-from uah_jax.mission.exposure import exposure as _exposure
+from uah_jax.mission._exposure import exposure as _exposure
 from uah_jax.mission.record import Mission, PlanRecord
 from uah_jax.plan import assess
 from uah_jax.scenario import THREAT_KINDS, Scenario

@@ -19,8 +19,8 @@ import jax.numpy as jnp
 import numpy as np
 
 from uah_jax.mission import world as _world
+from uah_jax.mission._exposure import exposure
 from uah_jax.mission.driver import STRATEGIES, _path, fly
-from uah_jax.mission.exposure import exposure
 from uah_jax.scenario import Scenario
 from uah_jax.threats import _forecast
 from uah_jax.threats.motion import initial_states

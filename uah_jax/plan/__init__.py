@@ -5,7 +5,7 @@ decode to the paper's path E (eq. 1); ``plan_path`` / ``plan_paths`` are the rec
 planner (see ``docs/model.md``, "Planner extensions").
 """
 
-from uah_jax.plan.assess import Assessment, assess
+from uah_jax.plan._assess import Assessment, assess
 from uah_jax.plan.encodings import (
     ALTITUDES,
     Encoded,

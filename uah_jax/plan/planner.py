@@ -34,7 +34,7 @@ import jax.numpy as jnp
 from uah_jax import optim
 from uah_jax.cost.problem import Problem, decode
 from uah_jax.cost.terms import path_cost
-from uah_jax.plan.assess import Assessment, assess
+from uah_jax.plan._assess import Assessment, assess
 from uah_jax.plan.encodings import Encoding, decode_theta, encode, encoded_objective
 
 __all__ = ["PlanConfig", "PlanResult", "plan_path", "plan_paths"]

@@ -1,6 +1,7 @@
 """Ground threats: the motion model, Monte Carlo forecasts, no-fly zones, distance fields,
 and the fields the cost consumes (static and gridded)."""
 
+from uah_jax.threats._disc_field import DiscField, disc_field
 from uah_jax.threats._forecast import (
     Forecast,
     ForecastConfig,
@@ -9,7 +10,6 @@ from uah_jax.threats._forecast import (
     forecast,
 )
 from uah_jax.threats.diffusion import diffuse, diffusion_kernel
-from uah_jax.threats.disc_field import DiscField, disc_field
 from uah_jax.threats.distance import distance_transform, distance_transform_full
 from uah_jax.threats.field import StaticField, ThreatField, static_field
 from uah_jax.threats.grid_field import GridField

@@ -300,9 +300,9 @@ class Forecast(NamedTuple):
         return jnp.transpose(self.table[..., 1], (3, 2, 0, 1)).astype(jnp.float32)
 
     def disc_field(self, degree: int = 4):
-        """The fast approximate :class:`~uah_jax.threats.disc_field.DiscField` (zones as
+        """The fast approximate :class:`~uah_jax.threats._disc_field.DiscField` (zones as
         discs moving along fitted polynomials; no table reads)."""
-        from uah_jax.threats.disc_field import disc_field
+        from uah_jax.threats._disc_field import disc_field
 
         return disc_field(self, degree)
 

@@ -15,7 +15,7 @@ halves the memory, rounds by 2^-11 relative (0.02 km at 40 km, 0.25 km at 400 km
 heights 0.5 m at 1000 m) and on CPU reads ~2x slower (the conversion runs inside XLA's
 gather loop). Even so, ~100 numbers gathered per point make this field ~10x slower in
 the cost than :class:`~uah_jax.threats.field.StaticField`; the approximate
-:class:`~uah_jax.threats.disc_field.DiscField` needs no reads. Distances are stored
+:class:`~uah_jax.threats._disc_field.DiscField` needs no reads. Distances are stored
 clipped to :data:`FAR_KM` (so an empty zone, whose distance is +inf, reads as "very far"
 and interpolation never meets inf).
 """
