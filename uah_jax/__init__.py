@@ -1,6 +1,6 @@
 """uah_jax: ground-threat-prediction path planning for an unmanned autonomous helicopter."""
 
-from uah_jax import geo, mission, optim, plot, scenarios, testfns
+from uah_jax import geo, mission, optim, plot, scenarios, study, testfns
 from uah_jax.cost import (
     CostTerms,
     Problem,
@@ -44,8 +44,8 @@ from uah_jax.threats import (
 __version__ = "0.1.0"
 
 __all__ = [
-    "optim", "plot", "scenarios", "testfns", "Scenario", "Threat", "UAHParams", "CostParams",
-    "MotionParams",
+    "optim", "plot", "scenarios", "study", "testfns", "Scenario", "Threat", "UAHParams",
+    "CostParams", "MotionParams",
     "MotionTable", "TerrainSpec", "Terrain", "StaticField", "ThreatField", "static_field",
     "forecast", "Forecast", "GridField", "DiscField",
     "Problem", "make_problem", "decode", "CostTerms", "cost_terms", "path_cost",
