@@ -65,6 +65,7 @@ def _static_scenario():
                     threats=(Threat("gun", 20.0, 20.0, speed_kmh=0.0, radius_km=5.0),))
 
 
+@pytest.mark.slow  # end to end through forecasts; the flag itself is pinned above, fast
 def test_forecast_warns_exactly_when_a_zone_spans_more_rows_than_distance_rows():
     """Catches the forecast's exactness flag or its warning off by one row."""
     s = _static_scenario()

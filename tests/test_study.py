@@ -177,7 +177,7 @@ SHARDED = textwrap.dedent("""
 """)
 
 
-@pytest.mark.parametrize("n_devices", [2, 4])
+@pytest.mark.parametrize("n_devices", [2, pytest.param(4, marks=pytest.mark.slow)])
 def test_sharded_over_forced_host_devices_agrees(n_devices):
     env = dict(os.environ, XLA_FLAGS=f"--xla_force_host_platform_device_count={n_devices}")
     res = subprocess.run([sys.executable, "-c", SHARDED], capture_output=True, text=True,
