@@ -46,33 +46,19 @@ from pathlib import Path
 import jax
 import jax.numpy as jnp
 import numpy as np
+from best_known import build  # noqa: E402  (same folder: one place for the problems)
 
 import uah_jax
 from uah_jax import optim
 from uah_jax.plan import Encoding, decode_theta, encode, encoded_objective
+from uah_jax.study.problems import best_known
 
 HERE = Path(__file__).parent
 RESULTS = HERE / "results" / "bench_quality.json"
-BEST = HERE / "best_known"
 PROBLEMS = ("map1", "map2", "map2-forecast")
 SN, ITERS, EVALS, N_WAYPOINTS = 50, 200, 20_000, 20
 ENC = Encoding(5, "terrain")
 TEMPERATURE = (1.0, 0.01)
-
-
-def build(name):
-    """``(problem, disc_problem or None)``."""
-    scenario = uah_jax.scenarios.get(name.removesuffix("-forecast"))
-    if name.endswith("-forecast"):
-        fc = uah_jax.forecast(jax.random.key(0), scenario)
-        return (uah_jax.make_problem(scenario, field=fc.field(), n_waypoints=N_WAYPOINTS),
-                uah_jax.make_problem(scenario, field=fc.disc_field(), n_waypoints=N_WAYPOINTS))
-    return uah_jax.make_problem(scenario, n_waypoints=N_WAYPOINTS), None
-
-
-def best_known(name):
-    path = BEST / f"{name}.json"
-    return json.loads(path.read_text())["best_J"] if path.exists() else None
 
 
 # ------------------------------------------------------------------------------ rows
