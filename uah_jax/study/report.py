@@ -156,9 +156,12 @@ def write_pictures(result) -> list[Path]:
 
 def _problem_for_pictures(result, problem, get_problem):
     """The study problem behind ``problem`` (rebuilt from the name the cell was run
-    with, so a scenario .json is found again), or ``None`` if it cannot be rebuilt."""
+    with, so a scenario .json is found again), or ``None`` if it cannot be rebuilt.
+    Decoding a path needs only the planes and end points, so a ``-forecast`` problem is
+    rebuilt without its forecast."""
     ident = next(iter(result.cells[problem].values())).identity
     try:
-        return get_problem(ident["problem"], n_waypoints=ident["n_waypoints"])
+        return get_problem(ident["problem"].removesuffix("-forecast"),
+                           n_waypoints=ident["n_waypoints"])
     except (ValueError, OSError):
         return None
