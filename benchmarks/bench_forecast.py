@@ -90,7 +90,8 @@ def stage_split(scenario, reps, **options):
     dif = jax.jit(lambda o: diffuse(o, kernel, normalize=cfg.normalize_kernel))
     out["diffuse"] = timed(dif, occ, reps=reps)
     prob = dif(occ)
-    zon = jax.jit(lambda p: no_fly_zones(p, cfg.coverage, batch_size=p.shape[0] * p.shape[1])[0])
+    coverage = fmod._split_options(options)[1].coverage
+    zon = jax.jit(lambda p: no_fly_zones(p, coverage, batch_size=p.shape[0] * p.shape[1])[0])
     out["zones"] = timed(zon, prob, reps=reps)
     zones = zon(prob)
     k, s = zones.shape[:2]

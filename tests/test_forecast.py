@@ -388,3 +388,45 @@ def test_disc_field_approximates_grid_field(fc1, map1, key):
     assert float(jnp.max(jnp.abs(jnp.sqrt(d2) - jnp.sqrt(ds)))) <= sc.cell_km
     with pytest.raises(ValueError, match="degree"):
         fc.disc_field(degree=-1)
+
+
+# -- zones without the table; point queries -------------------------------------------
+
+def test_forecast_zones_then_add_table_equals_forecast(fc1, map1):
+    fz = uah_jax.threats.forecast_zones(jax.random.key(0), map1, horizon_h=0.5, **OPTS)
+    assert fz.table is None and fz.exact is None
+    with pytest.raises(ValueError, match="add_table"):
+        fz.field()
+    for name in ("zone_crop", "origin", "prob_crop", "tau", "fits", "times"):
+        assert np.array_equal(np.asarray(getattr(fz, name)), np.asarray(getattr(fc1, name)))
+    full = uah_jax.threats.add_table(fz, map1)
+    assert np.array_equal(np.asarray(full.table), np.asarray(fc1.table))
+    assert np.array_equal(np.asarray(full.exact), np.asarray(fc1.exact))
+
+
+def test_distance_at_matches_brute_force_on_dense_zones(fc1, map1):
+    rng = np.random.default_rng(3)
+    p = 40
+    x, y = rng.uniform(0, 200, p), rng.uniform(0, 200, p)
+    t = rng.uniform(-0.1, 0.6, p)  # includes times outside the slices (clamped)
+    got = np.asarray(fc1.distance_at(x, y, t))
+    zones, ts = np.asarray(fc1.zones), np.asarray(fc1.times, np.float64)
+    s = len(ts)
+    gx = np.arange(zones.shape[3]) * map1.cell_km
+    gy = np.arange(zones.shape[2]) * map1.cell_km
+    ref = np.empty_like(got)
+    for q in range(p):
+        u = np.clip((t[q] - ts[0]) / (ts[1] - ts[0]), 0, s - 1)
+        s0 = min(int(u), s - 2)
+        for k in range(zones.shape[0]):
+            d = []
+            for si in (s0, s0 + 1):
+                ii, jj = np.nonzero(zones[k, si])
+                d.append(np.sqrt(((x[q] - gx[jj]) ** 2 + (y[q] - gy[ii]) ** 2).min()))
+            ref[k, q] = d[0] + (u - s0) * (d[1] - d[0])
+    np.testing.assert_allclose(got, ref, rtol=1e-5, atol=1e-4)
+    # The table's bilinear node distances agree within a cell's diagonal.
+    grid = np.sqrt(np.asarray(fc1.field().sample(jnp.asarray(x, jnp.float32),
+                                                 jnp.asarray(y, jnp.float32),
+                                                 jnp.asarray(t, jnp.float32))[0]))
+    assert np.max(np.abs(grid - got)) <= np.sqrt(2) * map1.cell_km

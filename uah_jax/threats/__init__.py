@@ -6,8 +6,10 @@ from uah_jax.threats._forecast import (
     Forecast,
     ForecastConfig,
     ForecastParams,
+    add_table,
     default_horizon,
     forecast,
+    forecast_zones,
 )
 from uah_jax.threats.diffusion import diffuse, diffusion_kernel
 from uah_jax.threats.distance import distance_transform, distance_transform_full
@@ -37,6 +39,7 @@ __all__ = [
     "StaticField", "ThreatField", "static_field",
     "SPEED_MODELS", "ThreatState", "StepParams", "StepInfo", "step", "step_params",
     "initial_states", "Forecast", "ForecastConfig", "ForecastParams", "forecast",
+    "forecast_zones", "add_table",
     "default_horizon", "GridField", "DiscField", "disc_field", "ThreatSlots", "threat_slots",
     "diffusion_kernel", "diffuse", "hdr_threshold", "no_fly_zones", "zone_boundary",
     "distance_transform", "distance_transform_full",

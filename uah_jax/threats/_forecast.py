@@ -66,7 +66,8 @@ from uah_jax.threats.motion import StepParams, ThreatState
 from uah_jax.threats.slots import threat_slots
 from uah_jax.threats.zones import no_fly_zones
 
-__all__ = ["Forecast", "ForecastConfig", "ForecastParams", "forecast", "default_horizon",
+__all__ = ["Forecast", "ForecastConfig", "ForecastParams", "forecast", "forecast_zones",
+           "add_table", "default_horizon",
            "simulate", "crop_origins", "occupancy_crops", "slice_kernels", "kernel_radius",
            "OPTION_NAMES", "SIGMA_GROWTH"]
 
@@ -239,8 +240,9 @@ class Forecast(NamedTuple):
         zone_crop: ``[K, S, C, C]`` bool no-fly zones (highest-density regions).
         tau: ``[K, S]`` zone thresholds (a zone is ``prob >= tau``, ``prob > 0``).
         fits: ``[K, S]`` bool, the cloud and its kernel fit the crop.
-        exact: ``[K, S]`` bool, the distance field is exact on the whole map.
-        table: ``[H, W, S, K, 2]`` distances (km, clipped to
+        exact: ``[K, S]`` bool, the distance field is exact on the whole map
+            (``None`` from :func:`forecast_zones`).
+        table: ``[H, W, S, K, 2]`` (``None`` from :func:`forecast_zones`) distances (km, clipped to
             :data:`~uah_jax.threats.grid_field.FAR_KM`) and nearest-zone heights (m).
         tracks: :class:`~uah_jax.threats.motion.ThreatState` of every particle,
             arrays ``[K, S, particles]``.
@@ -306,9 +308,52 @@ class Forecast(NamedTuple):
 
         return disc_field(self, degree)
 
+    def distance_at(self, x, y, t):
+        """``[K, P]`` km: horizontal distance from points ``x, y [P]`` (km) at times
+        ``t [P]`` (h) to the nearest zone node of each threat, linear in time between
+        the two neighbouring slices (clamped to the first and last); +inf for an empty
+        zone (at either slice) and for inactive slots.
+
+        Exact point-to-node distances from the zone crops (no distance table needed, so
+        it works on :func:`forecast_zones`); :class:`~uah_jax.threats.grid_field.GridField`
+        interpolates node distances bilinearly instead, which differs by less than a
+        cell. A brute-force min over each crop: cheap for the hundred-odd points of the
+        replanning driver's collision check, not meant for the cost's inner loop.
+        """
+        k, s, c, _ = self.zone_crop.shape
+        x = jnp.asarray(x, jnp.float32)
+        y = jnp.asarray(y, jnp.float32)
+        t = jnp.asarray(t, jnp.float32)
+        if s > 1:
+            ts = jnp.clip((t - self.times[0]) / (self.times[1] - self.times[0]), 0.0, s - 1.0)
+            s0 = jnp.clip(jnp.floor(ts).astype(jnp.int32), 0, s - 2)
+            s1, fs = s0 + 1, ts - s0
+        else:
+            s0 = s1 = jnp.zeros(x.shape, jnp.int32)
+            fs = jnp.zeros_like(x)
+        idx = jnp.arange(c, dtype=jnp.float32)[None, None, :]
+
+        def at(si):  # [K, P] km
+            z = self.zone_crop[:, si]  # [K, P, C, C]
+            o = self.origin[:, si].astype(jnp.float32)  # [K, P, 2]
+            gx = self.x_min + (o[..., 1:2] + idx) * self.cell_km  # [K, P, C] columns
+            gy = self.y_min + (o[..., 0:1] + idx) * self.cell_km  # [K, P, C] rows
+            dx2 = (x[None, :, None] - gx) ** 2
+            dy2 = (y[None, :, None] - gy) ** 2
+            d2 = jnp.where(z, dy2[..., :, None] + dx2[..., None, :], jnp.inf)  # [K, P, C, C]
+            d = jnp.sqrt(jnp.min(d2, axis=(-2, -1)))
+            return jnp.where(self.active[:, None], d, jnp.inf)
+
+        d0, d1 = at(s0), at(s1)
+        both = jnp.isfinite(d0) & jnp.isfinite(d1)
+        return jnp.where(both, d0 + fs[None, :] * (d1 - d0), jnp.inf)
+
     def field(self) -> GridField:
         """The :class:`~uah_jax.threats.grid_field.GridField` the cost consumes unchanged:
         ``make_problem(scenario, field=forecast.field())``."""
+        if self.table is None:
+            raise ValueError("this forecast has no distance table (from `forecast_zones`): "
+                             "add it with `add_table(forecast, scenario)`")
         s = self.times.shape[0]
         dt = (self.times[1] - self.times[0]) if s > 1 else jnp.float32(1.0)
         return GridField(self.table, self.times[0], 1.0 / dt, self.x_min, self.y_min,
@@ -408,11 +453,11 @@ def occupancy_crops(row, col, origin, active, crop: int):
     return grid.reshape((k, s, crop, crop))
 
 
-def _pipeline(key, init, params, terrain, kernel, coverage, obs_sigma, t0, radius, kind,
-              active, *, cfg: ForecastConfig, n_slices: int) -> Forecast:
+def _zone_stage(key, init, params, terrain, kernel, coverage, obs_sigma, t0, radius, kind,
+                active, *, cfg: ForecastConfig, n_slices: int) -> Forecast:
+    """Stages 1–4 (simulate → zones); ``table`` and ``exact`` are ``None``."""
     h, w = terrain.heights.shape
     crop = int(min(cfg.crop_cells, h, w))
-    rows = int(min(cfg.distance_rows, crop))
     reach = (kernel.shape[-1] - 1) // 2
     tracks = simulate(key, init, params, terrain, t0, n_slices, cfg.particles, obs_sigma,
                       active)
@@ -420,20 +465,37 @@ def _pipeline(key, init, params, terrain, kernel, coverage, obs_sigma, t0, radiu
     occ = occupancy_crops(row, col, origin, active, crop)  # [K, S, C, C]
     prob = diffuse(occ, kernel, normalize=cfg.normalize_kernel)
     zones, tau = no_fly_zones(prob, coverage, batch_size=prob.shape[0] * prob.shape[1])
-    k, s = prob.shape[:2]
-    # Distances in the table's [H, W, S, K] order: slice-major N = s * K + k.
-    zs = jnp.swapaxes(zones, 0, 1).reshape((s * k, crop, crop))
-    os_ = jnp.swapaxes(origin, 0, 1).reshape((s * k, 2))
-    dist, near_h, exact = zone_distance_table(zs, os_, (h, w), terrain.cell_km,
-                                              terrain.heights, rows=rows)
-    table = jnp.stack([jnp.minimum(dist, FAR_KM), near_h], axis=-1)
-    table = table.astype(jnp.dtype(cfg.field_dtype)).reshape((h, w, s, k, 2))
-    exact = jnp.swapaxes(exact.reshape((s, k)), 0, 1)
     times = t0 + jnp.arange(n_slices, dtype=jnp.float32) * params.dt[0]
-    return Forecast(times, origin, occ, prob, zones, tau, fits, exact, table, tracks, radius,
+    return Forecast(times, origin, occ, prob, zones, tau, fits, None, None, tracks, radius,
                     kind, active, terrain.x_min, terrain.y_min, terrain.cell_km)
 
 
+def _table_stage(zones, origin, terrain, *, rows: int, field_dtype: str):
+    """Stage 5–6: ``(table [H, W, S, K, 2], exact [K, S])`` of zone crops ``[K, S, C, C]``."""
+    h, w = terrain.heights.shape
+    k, s, crop = zones.shape[:3]
+    rows = int(min(rows, crop))
+    # Distances in the table's [H, W, S, K] order: slice-major N = s * K + k.
+    zs = jnp.swapaxes(zones, 0, 1).reshape((s * k, crop, crop))
+    os_ = jnp.swapaxes(origin, 0, 1).reshape((s * k, 2))
+    pairs, exact = zone_distance_table(zs, os_, (h, w), terrain.cell_km, terrain.heights,
+                                       rows=rows, pairs=True)
+    table = jnp.minimum(pairs, FAR_KM)  # the heights (m) are below FAR_KM anyway
+    table = table.astype(jnp.dtype(field_dtype)).reshape((h, w, s, k, 2))
+    return table, jnp.swapaxes(exact.reshape((s, k)), 0, 1)
+
+
+def _pipeline(key, init, params, terrain, kernel, coverage, obs_sigma, t0, radius, kind,
+              active, *, cfg: ForecastConfig, n_slices: int) -> Forecast:
+    fc = _zone_stage(key, init, params, terrain, kernel, coverage, obs_sigma, t0, radius,
+                     kind, active, cfg=cfg, n_slices=n_slices)
+    table, exact = _table_stage(fc.zone_crop, fc.origin, terrain, rows=cfg.distance_rows,
+                                field_dtype=cfg.field_dtype)
+    return fc._replace(table=table, exact=exact)
+
+
+_zone_stage_jit = jax.jit(_zone_stage, static_argnames=("cfg", "n_slices"))
+_table_stage_jit = jax.jit(_table_stage, static_argnames=("rows", "field_dtype"))
 _pipeline_jit = jax.jit(_pipeline, static_argnames=("cfg", "n_slices"))
 
 
@@ -666,6 +728,56 @@ def forecast(key, scenario: Scenario, t0: float = 0.0, horizon_h: float | None =
         >>> taus = jax.vmap(lambda c: uah_jax.forecast(
         ...     jax.random.key(0), sc, coverage=c, particles=64).tau)(jnp.array([0.8, 0.9]))
     """
+    return _run(key, scenario, t0, horizon_h, states, options, _pipeline_jit)
+
+
+def forecast_zones(key, scenario: Scenario, t0: float = 0.0, horizon_h: float | None = None,
+                   *, states: ThreatState | None = None, **options) -> Forecast:
+    """:func:`forecast` without its distance table: stages 1–4 only (simulate →
+    occupancy → diffusion → zones), the same zones as :func:`forecast` with the same
+    arguments.
+
+    The distance table is most of a forecast's time (``docs/model.md`` §4.6); the zones
+    alone answer point queries (:meth:`Forecast.distance_at`), which is all the
+    replanning driver's collision warning needs. ``table`` and ``exact`` are ``None``;
+    :func:`add_table` computes them when a plan needs the cost's field.
+
+    Args and Raises: as :func:`forecast`.
+    """
+    return _run(key, scenario, t0, horizon_h, states, options, _zone_stage_jit)
+
+
+def add_table(fc: Forecast, scenario: Scenario, *, distance_rows: int = 48,
+              field_dtype: str = "float32", check: bool = True) -> Forecast:
+    """The forecast ``fc`` (from :func:`forecast_zones`) with its distance table and
+    ``exact`` flags (``docs/model.md`` §4.5–4.6); give the ``distance_rows`` and
+    ``field_dtype`` the zones were forecast with (the defaults are :func:`forecast`'s).
+    """
+    cfg = ForecastConfig(distance_rows=min(int(distance_rows), fc.zone_crop.shape[-1]),
+                         crop_cells=fc.zone_crop.shape[-1], field_dtype=field_dtype,
+                         check=check)
+    table, exact = _table_stage_jit(fc.zone_crop, fc.origin, scenario.terrain_model(),
+                                    rows=cfg.distance_rows, field_dtype=cfg.field_dtype)
+    out = fc._replace(table=table, exact=exact)
+    if check and not any(_is_tracer(leaf) for leaf in jax.tree.leaves(out)):
+        _warn(out, fits=False, exact=True, stacklevel=3)
+    return out
+
+
+def _warn(fc: Forecast, *, fits: bool, exact: bool, stacklevel: int) -> None:
+    ok_fit, ok_exact = (bool(v) for v in jax.device_get(
+        (jnp.all(fc.fits | ~fc.active[:, None]) if fits else True,
+         jnp.all(fc.exact) if exact else True)))
+    if not ok_fit:
+        warnings.warn("a particle cloud overflowed its crop (`Forecast.fits`); its "
+                      "occupancy is clipped to the crop: raise `crop_cells`", stacklevel=stacklevel)
+    if not ok_exact:
+        warnings.warn("a no-fly zone spans more rows than `distance_rows`; its "
+                      "distances are upper bounds (`Forecast.exact`): raise "
+                      "`distance_rows`", stacklevel=stacklevel)
+
+
+def _run(key, scenario, t0, horizon_h, states, options, program) -> Forecast:
     p = _prepare_all(scenario, t0, horizon_h, states, options)
     cfg = p.cfg
     terrain = scenario.terrain_model()
@@ -675,19 +787,11 @@ def forecast(key, scenario: Scenario, t0: float = 0.0, horizon_h: float | None =
                          f"size ({p.kernel.shape[-1]} cells for sigma up to "
                          f"{cfg.max_sigma if cfg.max_sigma is not None else p.fparams.sigma} km)")
     f32 = lambda v: v if _is_tracer(v) else jnp.float32(v)  # noqa: E731
-    fc = _pipeline_jit(key, p.init, p.params, terrain, p.kernel, f32(p.fparams.coverage),
-                       f32(p.fparams.obs_sigma_km), f32(t0), p.radius, p.kind, p.active,
-                       cfg=_static(cfg), n_slices=p.n_slices)
+    fc = program(key, p.init, p.params, terrain, p.kernel, f32(p.fparams.coverage),
+                 f32(p.fparams.obs_sigma_km), f32(t0), p.radius, p.kind, p.active,
+                 cfg=_static(cfg), n_slices=p.n_slices)
     if cfg.check and not any(_is_tracer(leaf) for leaf in jax.tree.leaves(fc)):
-        ok_fit, ok_exact = (bool(v) for v in jax.device_get(
-            (jnp.all(fc.fits | ~fc.active[:, None]), jnp.all(fc.exact))))
-        if not ok_fit:
-            warnings.warn("a particle cloud overflowed its crop (`Forecast.fits`); its "
-                          "occupancy is clipped to the crop: raise `crop_cells`", stacklevel=2)
-        if not ok_exact:
-            warnings.warn("a no-fly zone spans more rows than `distance_rows`; its "
-                          "distances are upper bounds (`Forecast.exact`): raise "
-                          "`distance_rows`", stacklevel=2)
+        _warn(fc, fits=True, exact=fc.exact is not None, stacklevel=4)
     return fc
 
 

@@ -199,7 +199,7 @@ def _local_row_pass(mask, hq, sentinel: int):
 
 
 def zone_distance_table(zones, origin, shape: tuple[int, int], cell_km, heights, *,
-                        rows: int = 16):
+                        rows: int = 16, pairs: bool = False):
     """Distance (km) from every node of the full grid to the nearest zone node, and that
     node's terrain height (m), for zones held in crops; output in the cost's layout.
 
@@ -230,6 +230,9 @@ def zone_distance_table(zones, origin, shape: tuple[int, int], cell_km, heights,
         cell_km: node spacing, km.
         heights: ``[H, W]`` terrain heights, m.
         rows: rows of the column pass (static), ``<= C``.
+
+        pairs: return ``(table [H, W, N, 2], exact)`` with distance and height
+            interleaved (the cost table's layout) instead of two arrays.
 
     Returns:
         ``(distance [H, W, N] km, height [H, W, N] m, exact [N] bool)``.
@@ -284,12 +287,22 @@ def zone_distance_table(zones, origin, shape: tuple[int, int], cell_km, heights,
     # into column-major layouts and the loop below reads them with a stride.)
     ga2, gb2 = lax.optimization_barrier((ga.reshape((wr, w * n)), gb.reshape((wr, h * n))))
     # One fused chain of integer mins; the nearest node's height rides in the low bits.
+    # The chain runs on a trailing axis of 2 (both lanes compute the same key) and the
+    # lanes then decode to (distance, height): the output is already the cost table's
+    # interleaved [..., 2] layout, in one vectorised loop. (Stacking two decoded [H, W, N]
+    # arrays instead makes XLA fuse the chain into a strided concatenate, computed once
+    # per lane without vectorisation: ~8x slower on Map 2.)
     key = None
     for k in range(wr):
-        term = ga2[k].reshape((1, w, n)) + gb2[k].reshape((h, 1, n))  # [H, W, N]
+        term = ga2[k].reshape((1, w, n, 1)) + gb2[k].reshape((h, 1, n, 1))
+        term = jnp.broadcast_to(term, (h, w, n, 2))
         key = term if key is None else jnp.minimum(key, term)
     dist2 = key >> hb
     found = dist2 < sentinel * sentinel
-    dist = jnp.where(found, jnp.sqrt(dist2.astype(jnp.float32)) * cell_km, jnp.inf)
-    height = jnp.where(found, h_lo + (key & levels).astype(jnp.float32) / scale, 0.0)
-    return dist.astype(jnp.float32), height, exact
+    lane = lax.broadcasted_iota(jnp.int32, key.shape, 3)
+    out = jnp.where(lane == 0,
+                    jnp.where(found, jnp.sqrt(dist2.astype(jnp.float32)) * cell_km, jnp.inf),
+                    jnp.where(found, h_lo + (key & levels).astype(jnp.float32) / scale, 0.0))
+    if pairs:
+        return out, exact
+    return out[..., 0], out[..., 1], exact
