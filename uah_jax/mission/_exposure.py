@@ -7,6 +7,14 @@ how close it came to each threat. The track is a polyline of points ``[N, 3]`` a
 between. Each track segment is cut into ``substeps`` equal pieces and a piece counts as
 exposed when its midpoint is within R_max of a threat (midpoint rule; exact in the limit
 of many substeps). Pure and jit-able; ``vmap`` it over worlds.
+
+A scenario's static no-fly zones (``docs/model.md`` §10.5) are true as they stand:
+given ``zones`` (a :class:`~uah_jax.threats.PolygonField`, or anything with its edge
+arrays ``a``, ``b``, ``radius`` and ``active``), a piece also counts when its midpoint
+is within the zone's R_max (``margin_km``) of the polygon, inside included (d_b = 0
+there, the exact distance of :func:`~uah_jax.threats.polygons.polygon_d2`), and the
+per-slot arrays run over the K threats and then the Z zones, the threat axis of the
+cost's field (``add_zones``).
 """
 
 from __future__ import annotations
@@ -15,6 +23,8 @@ from typing import NamedTuple
 
 import jax.numpy as jnp
 
+from uah_jax.threats.polygons import polygon_d2
+
 __all__ = ["Exposure", "exposure"]
 
 
@@ -22,13 +32,14 @@ class Exposure(NamedTuple):
     """True exposure of one track (``vmap`` adds a leading batch axis).
 
     Attributes:
-        time_h: ``[]`` time flown within R_max of at least one active threat, h.
+        time_h: ``[]`` time flown within R_max of at least one active threat or zone, h.
         distance_km: ``[]`` 3-D distance flown there, km.
-        time_per_threat_h: ``[K]`` time within R_max of each threat, h (0 for inactive).
-        closest_km: ``[K]`` smallest horizontal distance to each threat, km (``+inf`` for
-            inactive slots).
-        margin_km: ``[K]`` ``closest_km - R_max`` (negative: the track entered that
-            threat's range).
+        time_per_threat_h: ``[K + Z]`` time within R_max of each threat (then each zone),
+            h (0 for inactive slots).
+        closest_km: ``[K + Z]`` smallest horizontal distance to each threat (then to each
+            zone's polygon, 0 inside), km (``+inf`` for inactive slots).
+        margin_km: ``[K + Z]`` ``closest_km - R_max`` (negative: the track entered that
+            threat's range or zone's margin).
     """
 
     time_h: jnp.ndarray
@@ -38,8 +49,10 @@ class Exposure(NamedTuple):
     margin_km: jnp.ndarray
 
 
-def exposure(times, points, threat_xy, radius, active, *, substeps: int = 8) -> Exposure:
-    """Exposure of a track to moving threats (midpoint rule on ``substeps`` per segment).
+def exposure(times, points, threat_xy, radius, active, *, zones=None,
+             substeps: int = 8) -> Exposure:
+    """Exposure of a track to moving threats and static no-fly zones (midpoint rule on
+    ``substeps`` per segment).
 
     Args:
         times: ``[N]`` track times, h (non-decreasing).
@@ -47,6 +60,7 @@ def exposure(times, points, threat_xy, radius, active, *, substeps: int = 8) -> 
         threat_xy: ``[K, N, 2]`` true threat positions at ``times``, km.
         radius: ``[K]`` R_max, km.
         active: ``[K]`` bool; inactive slots never count.
+        zones: the no-fly zones (module docstring) or ``None``: Z = 0.
         substeps: pieces per track segment (static).
 
     Returns:
@@ -68,13 +82,28 @@ def exposure(times, points, threat_xy, radius, active, *, substeps: int = 8) -> 
     dt = (times[1:] - times[:-1]) / m  # [N-1]
     dz = (b[:, 2] - a[:, 2]) * 1e-3
     ds = jnp.sqrt(jnp.sum((b[:, :2] - a[:, :2]) ** 2, axis=-1) + dz * dz) / m  # [N-1] km
-    any_in = jnp.any(inside, axis=0)  # [N-1, M]
-    time_h = jnp.sum(any_in * dt[:, None])
-    dist = jnp.sum(any_in * ds[:, None])
-    per = jnp.sum(inside * dt[None, :, None], axis=(1, 2))
     # closest approach: over the piece midpoints and the track's own points
     d_pts = jnp.hypot(p[None, :, 0] - txy[..., 0], p[None, :, 1] - txy[..., 1])  # [K, N]
     closest = jnp.minimum(jnp.min(d.reshape((d.shape[0], -1)), axis=-1, initial=jnp.inf),
                           jnp.min(d_pts, axis=-1))
+    if zones is not None:
+        za = jnp.asarray(zones.a, jnp.float32)
+        zb = jnp.asarray(zones.b, jnp.float32)
+        zr = jnp.asarray(zones.radius, jnp.float32)
+        zact = jnp.asarray(zones.active, bool)
+        q = jnp.concatenate([mid[..., :2].reshape((-1, 2)), p[:, :2]], axis=0)  # [P, 2]
+        d2z, _, _ = polygon_d2(za, zb, q[:, 0], q[:, 1])  # [Z, P]
+        dz_all = jnp.sqrt(d2z)
+        n_mid = mid.shape[0] * m
+        dz_mid = dz_all[:, :n_mid].reshape((-1,) + mid.shape[:2])  # [Z, N-1, M]
+        inside = jnp.concatenate(
+            [inside, (dz_mid <= zr[:, None, None]) & zact[:, None, None]], axis=0)
+        closest = jnp.concatenate([closest, jnp.min(dz_all, axis=-1, initial=jnp.inf)])
+        radius = jnp.concatenate([radius, zr])
+        active = jnp.concatenate([active, zact])
+    any_in = jnp.any(inside, axis=0)  # [N-1, M]
+    time_h = jnp.sum(any_in * dt[:, None])
+    dist = jnp.sum(any_in * ds[:, None])
+    per = jnp.sum(inside * dt[None, :, None], axis=(1, 2))
     closest = jnp.where(active, closest, jnp.inf)
     return Exposure(time_h, dist, per, closest, closest - radius)

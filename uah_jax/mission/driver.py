@@ -12,13 +12,20 @@
    forecast from the observation every ``predict_every`` steps, with the same number of
    slices as the pre-plan's (its horizon reaches past the pre-plan's arrival at T);
 4. **warn**: if the rest of the plan, timed at the UAH's speed, comes within a threat's
-   R_max of the newest forecast (``d_b <= R_max`` at its arrival time) within
-   ``lookahead_h`` (default: the whole rest), record a collision warning point at the
-   current position and **replan** from it to T with the same n: the new forecast, start
-   and time reach the compiled solve as data, so nothing recompiles;
+   R_max (or a no-fly zone's margin) of the newest forecast (``d_b <= R_max`` at its
+   arrival time) within ``lookahead_h`` (default: the whole rest), record a collision
+   warning point at the current position and **replan** from it to T with the same n:
+   the new forecast, start and time reach the compiled solve as data, so nothing
+   recompiles;
 5. stop at T (or at ``max_steps``); the :class:`~uah_jax.mission.Mission` record holds
    every plan, warning, cost breakdown, the flown track, the true threat tracks and the
    **true exposure** (:mod:`uah_jax.mission._exposure`).
+
+A scenario's static no-fly zones (``Scenario.zones``, ``docs/model.md`` §10.5) are part
+of every field a plan is made against and the warning check reads (``add_zones`` on the
+forecast's or the static threats' field, the same polygon arrays at every refresh, so
+the shapes stay fixed), and of the true exposure; the record's per-threat arrays run
+over the K threats and then the Z zones (``docs/model.md`` §7).
 
 Strategies (same world key → same true threats):
 ``"static"``: plan once against the threats' initial positions as static threats;
@@ -52,6 +59,7 @@ from uah_jax.scenario import THREAT_KINDS, Scenario
 from uah_jax.threats import _forecast
 from uah_jax.threats.field import StaticField
 from uah_jax.threats.motion import ThreatState, initial_states
+from uah_jax.threats.polygons import PolygonField, polygon_field, stack_fields, zone_edges
 from uah_jax.threats.slots import threat_slots
 
 __all__ = ["fly", "STRATEGIES", "PlanOutcome", "optim_planner", "recommended_planner",
@@ -131,8 +139,8 @@ _assess = jax.jit(assess)
 
 @jax.jit
 def _rest_hits(field, x, y, t, valid):
-    """``([K] bool, [K] km)``: some point of the rest of the plan is within R_max of
-    threat k, and the smallest ``d_b - R_max`` there."""
+    """``([K + Z] bool, [K + Z] km)``: some point of the rest of the plan is within R_max
+    of threat (or no-fly zone) k, and the smallest ``d_b - R_max`` there."""
     d2, _ = field.sample(x, y, t)
     r2 = field.radius[:, None] ** 2
     hits = jnp.any((d2 <= r2) & field.active[:, None] & valid[None, :], axis=1)
@@ -265,6 +273,12 @@ def fly(key, scenario: Scenario, *, strategy: str = "replan", world_key=None,
     max_steps = _check_int("max_steps", max_steps, 1)
     terrain = scenario.terrain_model()
     slots = threat_slots(scenario)
+    # The no-fly zones (§10.5): one PolygonField stacked after the threats of every field.
+    zone_f = polygon_field(scenario) if scenario.zones else None
+    with_zones = (lambda f: f) if zone_f is None else (lambda f: stack_fields(f, zone_f))
+    radius = np.concatenate([np.asarray(slots.radius, np.float64),
+                             [scenario.zone_margin_km(z) for z in scenario.zones]])
+    n_slots = len(radius)
     wparams = _world.world_params(scenario, dt_h=dt, t_total=horizon,
                                   speed_model=cfg.speed_model)
     predictive = strategy in ("predict", "replan")
@@ -278,8 +292,9 @@ def fly(key, scenario: Scenario, *, strategy: str = "replan", world_key=None,
                    planner=getattr(planner, "algo", getattr(planner, "__name__", "custom")),
                    planner_options=getattr(planner, "options", {}))
     mission = Mission(scenario=scenario.to_dict(), strategy=strategy, options=options,
-                      status="interrupted", radius=np.asarray(slots.radius),
-                      kinds=[THREAT_KINDS[int(c)] for c in slots.kind])
+                      status="interrupted", radius=radius,
+                      kinds=[THREAT_KINDS[int(c)] for c in slots.kind]
+                      + ["zone"] * len(scenario.zones))
     tm = dict(forecast=0.0, solve=0.0, check=0.0, world=0.0, assess=0.0)
     t_start = time.perf_counter()
 
@@ -287,7 +302,7 @@ def fly(key, scenario: Scenario, *, strategy: str = "replan", world_key=None,
     obs = true
     threat_t, threat_xy, observed_xy = [0.0], [_xy(true)], [_xy(obs)]
     track_t, track = [0.0], [np.asarray(scenario.start, np.float64)]
-    state = dict(field=None, fc=None)
+    state = dict(field=None, fc=None, xy=None)
 
     def refresh(t, states, noise, idx):
         t1 = time.perf_counter()
@@ -295,9 +310,11 @@ def fly(key, scenario: Scenario, *, strategy: str = "replan", world_key=None,
             fc = _forecast.forecast(jax.random.fold_in(k_fc, idx), scenario, t0=t,
                                     horizon_h=horizon, states=states, obs_sigma_km=noise,
                                     **fopts)
-            state["fc"], state["field"] = fc, fc.field()
+            state["fc"], state["field"] = fc, with_zones(fc.field())
         else:
-            state["fc"], state["field"] = None, _static(_xy(states), terrain, slots)
+            state["xy"] = _xy(states).astype(np.float32)
+            state["fc"] = None
+            state["field"] = with_zones(_static(state["xy"], terrain, slots))
         jax.block_until_ready(state["field"])
         tm["forecast"] += time.perf_counter() - t1
 
@@ -311,7 +328,7 @@ def fly(key, scenario: Scenario, *, strategy: str = "replan", world_key=None,
         tm["solve"] += solve_s
         t1 = time.perf_counter()
         a = jax.device_get(_assess(problem, jnp.asarray(E)))
-        kept, old_cost, old_intr = False, float("nan"), np.zeros(len(slots.radius), np.int32)
+        kept, old_cost, old_intr = False, float("nan"), np.zeros(n_slots, np.int32)
         if old_path is not None:
             # The rest of the previous plan on the new planes: keep it if the new plan
             # is not better (J against the newest field), so a replan never makes the
@@ -329,8 +346,7 @@ def fly(key, scenario: Scenario, *, strategy: str = "replan", world_key=None,
         if state["fc"] is not None:
             zt, zd = np.asarray(state["fc"].times, np.float64), _zone_discs(state["fc"])
         else:
-            f = state["field"]
-            xy = np.asarray(f.xy, np.float64)
+            xy = np.asarray(state["xy"], np.float64)
             zt = np.asarray([t])
             zd = np.concatenate([xy, np.zeros((xy.shape[0], 1))], axis=-1)[:, None, :]
         terms = {nm: float(getattr(a.terms, nm)) for nm in ("f1", "f2", "f3", "g1", "g2", "g3")}
@@ -342,7 +358,7 @@ def fly(key, scenario: Scenario, *, strategy: str = "replan", world_key=None,
                          n_evals=int(out.n_evals), solve_s=solve_s,
                          history=np.asarray(out.history, np.float64),
                          warning_point=None if warning is None else np.asarray(warning),
-                         old_margin_km=np.full(len(slots.radius), np.nan)
+                         old_margin_km=np.full(n_slots, np.nan)
                          if old_margin is None else old_margin,
                          old_cost=old_cost, old_intrusions=old_intr, kept_previous=kept,
                          field_kind="forecast" if predictive else "static",
@@ -426,14 +442,35 @@ def _xy(states: ThreatState) -> np.ndarray:
     return np.stack([np.asarray(states.x, np.float64), np.asarray(states.y, np.float64)], -1)
 
 
+def _mission_zones(mission: Mission):
+    """The no-fly zones of a mission record (``mission.scenario["zones"]``) as a
+    terrain-free :class:`~uah_jax.threats.PolygonField` (margins as
+    ``Scenario.zone_margin_km``), or ``None`` without zones."""
+    from uah_jax.scenario import NoFlyZone
+
+    zones = [NoFlyZone(**z) for z in mission.scenario.get("zones", ())]
+    if not zones:
+        return None
+    a, b = zone_edges(zones)
+    cell = float(mission.scenario["cell_km"])
+    margin = [cell if z.margin_km is None else z.margin_km for z in zones]
+    return PolygonField(jnp.asarray(a, jnp.float32), jnp.asarray(b, jnp.float32), None,
+                        jnp.asarray(margin, jnp.float32),
+                        jnp.asarray([z.code for z in zones], jnp.int32),
+                        jnp.ones(len(zones), bool))
+
+
 def exposure_of(mission: Mission) -> dict:
-    """The true exposure of a mission's flown track (host dict of floats and lists)."""
+    """The true exposure of a mission's flown track (host dict of floats and lists): to
+    the true threats and to the scenario's no-fly zones (arrays ``[K + Z]``)."""
+    k = np.asarray(mission.threat_xy).shape[0]
     if len(mission.track_t) < 2:
-        k = len(mission.radius)
-        return dict(time_h=0.0, distance_km=0.0, time_per_threat_h=np.zeros(k),
-                    closest_km=np.full(k, np.inf), margin_km=np.full(k, np.inf))
-    e = _exposure(mission.track_t, mission.track_xyz, mission.threat_xy, mission.radius,
-                  np.ones(len(mission.radius), bool))
+        n = len(mission.radius)
+        return dict(time_h=0.0, distance_km=0.0, time_per_threat_h=np.zeros(n),
+                    closest_km=np.full(n, np.inf), margin_km=np.full(n, np.inf))
+    e = _exposure(mission.track_t, mission.track_xyz, mission.threat_xy,
+                  np.asarray(mission.radius)[:k], np.ones(k, bool),
+                  zones=_mission_zones(mission))
     e = jax.device_get(e)
     return dict(time_h=float(e.time_h), distance_km=float(e.distance_km),
                 time_per_threat_h=np.asarray(e.time_per_threat_h, np.float64),

@@ -24,6 +24,7 @@ from uah_jax.mission.driver import STRATEGIES, _path, fly
 from uah_jax.scenario import Scenario
 from uah_jax.threats import _forecast
 from uah_jax.threats.motion import initial_states
+from uah_jax.threats.polygons import polygon_field
 from uah_jax.threats.slots import threat_slots
 
 __all__ = ["evaluate_plans", "compare_strategies", "world_keys"]
@@ -37,8 +38,8 @@ def world_keys(seed: int, n: int):
 
 
 @functools.partial(jax.jit, static_argnames=("substeps",))
-def _batched_exposure(times, points, threat_xy, radius, active, substeps=8):
-    return jax.vmap(lambda xy: exposure(times, points, xy, radius, active,
+def _batched_exposure(times, points, threat_xy, radius, active, zones=None, substeps=8):
+    return jax.vmap(lambda xy: exposure(times, points, xy, radius, active, zones=zones,
                                         substeps=substeps))(threat_xy)
 
 
@@ -56,7 +57,9 @@ def evaluate_plans(world_keys, scenario: Scenario, plans, *, control_slices: int
 
     Returns:
         One dict per plan of ``[B]`` NumPy arrays: ``time_h``, ``distance_km``, ``any``
-        (bool, exposed at all) and ``margin_km`` ``[B, K]``; plus ``length_km``.
+        (bool, exposed at all) and ``margin_km`` ``[B, K + Z]`` (the K threats, then the
+        scenario's Z no-fly zones, which count as exposure as :func:`fly`'s record does,
+        ``docs/model.md`` §7); plus ``length_km``.
     """
     v = scenario.uah.speed_kmh
     cdt = control_slices * dt_h
@@ -65,6 +68,7 @@ def evaluate_plans(world_keys, scenario: Scenario, plans, *, control_slices: int
     init = initial_states(scenario)
     terrain = scenario.terrain_model()
     slots = threat_slots(scenario)
+    zones = polygon_field(scenario) if scenario.zones else None
     out = []
     for wps in plans:
         path = _path(wps)
@@ -78,7 +82,8 @@ def evaluate_plans(world_keys, scenario: Scenario, plans, *, control_slices: int
         frac = (t_arr - (j - 1) * cdt) / cdt
         last = (1 - frac) * xy[:, :, (j - 1) * control_slices] + frac * xy[:, :, -1]
         txy = jnp.concatenate([xy[:, :, idx], last[:, :, None]], axis=2)
-        e = jax.device_get(_batched_exposure(times, pts, txy, slots.radius, slots.active))
+        e = jax.device_get(_batched_exposure(times, pts, txy, slots.radius, slots.active,
+                                                  zones))
         out.append(dict(time_h=np.asarray(e.time_h), distance_km=np.asarray(e.distance_km),
                         any=np.asarray(e.time_h) > 0, margin_km=np.asarray(e.margin_km),
                         length_km=path.length))

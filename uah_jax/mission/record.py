@@ -8,6 +8,15 @@ back with ``allow_pickle=False``), each atomically (a temporary file in the same
 then ``os.replace``); both carry the same random ``record_id``, so :meth:`Mission.load`
 detects a pair from two different saves. :meth:`Mission.table` is the layout of the
 paper's Tables 5 and 6.
+
+**Threats and zones.** Every per-threat array of the record (a plan's ``closest_km``,
+``intrusions``, ``old_margin_km``, ``old_intrusions``; the mission's ``radius`` and
+``kinds``; the exposure's ``time_per_threat_h``, ``closest_km``, ``margin_km``) runs
+over the slots of the field the plans were made against: the K threats, then the
+scenario's Z static no-fly zones (``docs/model.md`` §7, §10.5), whose kind is
+``"zone"`` and whose R_max is the zone's margin. Arrays of the threats' motion
+(``threat_xy``, ``observed_xy``, a plan's ``zone_disc``) stay ``[K, ...]``; the zones'
+polygons are in ``scenario["zones"]`` (:attr:`Mission.zone_rings`).
 """
 
 from __future__ import annotations
@@ -46,19 +55,20 @@ class PlanRecord:
         terms: exact cost terms ``{"f1", ..., "g3"}`` against the field it was planned on.
         cost: exact J (eq. 19).
         feasible, clear, success: the assessment's verdicts.
-        closest_km: ``[K]`` ``min d_b - R_max`` per threat (predicted; negative: inside).
-        intrusions: ``[K]`` evaluation points with ``d_b <= R_max`` per threat.
+        closest_km: ``[K + Z]`` ``min d_b - R_max`` per threat, then per no-fly zone
+            (predicted; negative: inside).
+        intrusions: ``[K + Z]`` evaluation points with ``d_b <= R_max`` per slot.
         iterations: iterations to converge (Tables 5–6).
         n_evals: objective evaluations.
         solve_s: wall time of the solve, s (the first one includes compilation).
         history: ``[T]`` best-so-far cost per iteration (the convergence curve).
         warning_point: ``[3]`` the collision warning point that triggered this plan
             (``None`` for the pre-plan).
-        old_margin_km: ``[K]`` at the warning, the smallest ``d_b - R_max`` of the rest
+        old_margin_km: ``[K + Z]`` at the warning, the smallest ``d_b - R_max`` of the rest
             of the previous plan against the newest field (NaN for the pre-plan).
         old_cost: J of the rest of the previous plan (resampled on the new planes)
             against the newest field (NaN for the pre-plan).
-        old_intrusions: ``[K]`` its evaluation points within R_max per threat.
+        old_intrusions: ``[K + Z]`` its evaluation points within R_max per slot.
         kept_previous: the solve did not beat ``old_cost``, so the rest of the previous
             plan was kept (this record then describes it).
         field_kind: ``"forecast"`` or ``"static"``.
@@ -116,9 +126,11 @@ class Mission:
         threat_t: ``[M]`` times of the true threat states, h (the control steps).
         threat_xy: ``[K, M, 2]`` true threat positions, km.
         observed_xy: ``[K, M, 2]`` their noisy observations, km.
-        radius: ``[K]`` R_max, km. kinds: ``[K]`` type names.
-        exposure: true exposure (``time_h``, ``distance_km``, ``time_per_threat_h``,
-            ``closest_km``, ``margin_km``), computed on the track flown so far.
+        radius: ``[K + Z]`` R_max, km (a zone's: its margin). kinds: ``[K + Z]`` type
+            names, ``"zone"`` for the no-fly zones.
+        exposure: true exposure (``time_h``, ``distance_km``, and ``[K + Z]``
+            ``time_per_threat_h``, ``closest_km``, ``margin_km``), computed on the track
+            flown so far; a zone counts as it stands (static, so true).
         timings: wall times, s: ``total``, ``forecast``, ``solve``, ``check``, ``world``.
         record_id: random id shared by the two files of one save.
     """
@@ -143,6 +155,30 @@ class Mission:
     @property
     def n_replans(self) -> int:
         return max(len(self.plans) - 1, 0)
+
+    @property
+    def n_zones(self) -> int:
+        """Z, the scenario's static no-fly zones (the last Z per-threat slots)."""
+        return len(self.scenario.get("zones", ()))
+
+    @property
+    def n_threats(self) -> int:
+        """K, the scenario's threats (the first K per-threat slots)."""
+        return len(self.scenario.get("threats", ()))
+
+    @property
+    def zone_rings(self) -> list:
+        """Per zone, its rings as ``[R, 2]`` arrays (x, y km; exteriors and holes)."""
+        return [[np.asarray(r, np.float64) for poly in z["polygons"] for r in poly]
+                for z in self.scenario.get("zones", ())]
+
+    def slot_labels(self) -> list[str]:
+        """``[K + Z]`` labels of the per-threat slots: ``"1:gun"``, ..., ``"zone A"``."""
+        k = self.n_threats
+        labs = [f"{i + 1}:{self.kinds[i] if i < len(self.kinds) else '?'}" for i in range(k)]
+        for j, z in enumerate(self.scenario.get("zones", ())):
+            labs.append(f"zone {z.get('name') or j + 1}")
+        return labs
 
     @property
     def warning_points(self) -> np.ndarray:
@@ -170,14 +206,26 @@ class Mission:
                 "[{:.0f},{:.0f},{:.0f}]".format(*np.asarray(p.warning_point))
             lines.append(f"{p.label:<18}{p.terms['f1']:>10.2f}{p.terms['f2']:>12.2f}"
                          f"{p.terms['f3']:>12.2f}{p.iterations:>12d}{p.solve_s:>15.2f}  {wp}")
+        k, z = self.n_threats, self.n_zones
+        if z:
+            labs = self.slot_labels()[k:]
+            lines.append("-" * len(head))
+            for j in range(z):
+                marg = " ".join(_margin(np.asarray(p.closest_km), k + j) for p in self.plans)
+                lines.append(f"no-fly {labs[j]} (margin {float(self.radius[k + j]):.2f} km): "
+                             f"d_b - margin per plan (km) {marg}")
         return "\n".join(lines)
 
     def assessment_table(self) -> str:
         """One line per plan: J, g1..g3, feasible / clear / success, closest margin."""
+        k, z = self.n_threats, self.n_zones
         lines = [f"{'plan':<18}{'J':>12}{'g1':>8}{'g2':>8}{'g3':>8}  feasible clear success"
-                 "  closest margin km (per threat)"]
+                 "  closest margin km (per threat" + (" | per no-fly zone)" if z else ")")]
         for p in self.plans:
-            marg = " ".join(f"{v:.1f}" for v in np.asarray(p.closest_km))
+            c = np.asarray(p.closest_km)
+            marg = " ".join(f"{v:.1f}" for v in c[:k])
+            if z:
+                marg += " | " + " ".join(f"{v:.1f}" for v in c[k:])
             lines.append(f"{p.label:<18}{p.cost:>12.1f}{p.terms['g1']:>8.0f}"
                          f"{p.terms['g2']:>8.0f}{p.terms['g3']:>8.0f}  {str(p.feasible):<9}"
                          f"{str(p.clear):<6}{str(p.success):<8} {marg}")
@@ -185,12 +233,21 @@ class Mission:
 
     def summary(self) -> str:
         e = self.exposure
-        marg = " ".join(f"{v:.1f}" for v in np.asarray(e.get("margin_km", [])))
+        k = self.n_threats
+        m = np.asarray(e.get("margin_km", []))
+        marg = " ".join(f"{v:.1f}" for v in m[:k])
+        zones = ""
+        if self.n_zones:
+            per = np.asarray(e.get("time_per_threat_h", []))[k:]
+            zones = ("; per no-fly zone: closest margin (km) "
+                     + " ".join(f"{v:.1f}" for v in m[k:]) + ", time within (min) "
+                     + " ".join(f"{v * 60:.1f}" for v in per))
         return (f"{self.strategy}: {self.status}, {len(self.plans)} plan(s), "
                 f"{self.n_replans} replan(s), flown {self.path_length_km:.1f} km in "
                 f"{(self.track_t[-1] - self.track_t[0]) if len(self.track_t) else 0.0:.2f} h; "
                 f"true exposure {e.get('time_h', 0.0) * 60:.1f} min / "
-                f"{e.get('distance_km', 0.0):.1f} km; closest margin per threat (km) {marg}")
+                f"{e.get('distance_km', 0.0):.1f} km; closest margin per threat (km) {marg}"
+                f"{zones}")
 
     # -- files ------------------------------------------------------------------------
     def save(self, folder) -> str:
@@ -269,6 +326,10 @@ class Mission:
                    kinds=meta["kinds"], exposure=expo, timings=meta["timings"],
                    record_id=meta["record_id"],
                    **{nm: arrays[nm] for nm in _MISSION_ARRAYS})
+
+
+def _margin(c: np.ndarray, i: int) -> str:
+    return f"{c[i]:.2f}" if i < len(c) else "-"
 
 
 def _jsonable(v: Any):

@@ -1,9 +1,10 @@
 """Pictures of a mission record (matplotlib; NumPy and the record in, figures out).
 
-* :func:`plot_mission_3d`: terrain, the threats' ranges, every plan and the flown track
-  in 3-D (the paper's Figs. 22/27);
+* :func:`plot_mission_3d`: terrain, the threats' ranges, the no-fly zones' outlines,
+  every plan and the flown track in 3-D (the paper's Figs. 22/27);
 * :func:`plot_replanning`: top view of the replanning sequence: plans, the flown track,
-  the collision warning points and the threats' true tracks (Figs. 21/26);
+  the collision warning points, the threats' true tracks and the no-fly zones' outlines
+  (Figs. 21/26);
 * :func:`plot_convergence`: best-so-far cost per iteration of the pre-plan and of every
   replan (Figs. 23/28);
 * :func:`plot_exposure`: the strategies' true exposure side by side;
@@ -33,6 +34,7 @@ __all__ = ["plot_mission_3d", "plot_replanning", "plot_convergence", "plot_expos
 _PRE = "tab:red"
 _FLOWN = "gold"
 _WARN = "limegreen"
+_ZONE = "crimson"
 
 
 def _extent(mission):
@@ -50,6 +52,15 @@ def _plan_colours(n):
 def _circle(ax, x, y, r, **kw):
     a = np.linspace(0, 2 * np.pi, 90)
     return ax.plot(x + r * np.cos(a), y + r * np.sin(a), **kw)
+
+
+def _zone_rings(mission):
+    """Per zone, ``(label, [rings [R, 2]])`` from the record's scenario (docs/model.md
+    §10.5)."""
+    zones = mission.scenario.get("zones", ())
+    return [(f"no-fly zone {z.get('name') or j + 1}",
+             [np.asarray(r, np.float64) for poly in z["polygons"] for r in poly])
+            for j, z in enumerate(zones)]
 
 
 def plot_replanning(mission, heights, *, ax=None):
@@ -103,6 +114,10 @@ def plot_replanning(mission, heights, *, ax=None):
         ax.plot(*txy[k, -1], "v", color=c, mec="k", ms=8)
         _circle(ax, *txy[k, 0], r, color=c, lw=0.8, ls=":", alpha=0.9)
         _circle(ax, *txy[k, -1], r, color=c, lw=1.3, alpha=0.9)
+    for lab, rings in _zone_rings(mission):
+        for i, ring in enumerate(rings):
+            ax.plot(ring[:, 0], ring[:, 1], "-", color=_ZONE, lw=1.6,
+                    label=lab if i == 0 else None)
     s, t = mission.scenario["start"], mission.scenario["target"]
     ax.plot(s[0], s[1], "s", color="white", mec="k", ms=9, label="S")
     ax.plot(t[0], t[1], "*", color="white", mec="k", ms=14, label="T")
@@ -149,6 +164,10 @@ def plot_mission_3d(mission, heights, *, stride=None):
         ax.plot(cx, cy, gh(cx, cy) + 5, color=c, lw=1.5, label=f"{lab}: R_max at the end")
         ax.plot(txy[k, :, 0], txy[k, :, 1], gh(txy[k, :, 0], txy[k, :, 1]) + 5, color=c,
                 lw=2.5)
+    for lab, rings in _zone_rings(mission):
+        for i, ring in enumerate(rings):
+            ax.plot(ring[:, 0], ring[:, 1], gh(ring[:, 0], ring[:, 1]) + 5, color=_ZONE,
+                    lw=1.6, label=lab if i == 0 else None)
     for p, c in zip(mission.plans, _plan_colours(len(mission.plans))):
         w = np.asarray(p.waypoints)
         ax.plot(w[:, 0], w[:, 1], w[:, 2], "--", color=c, lw=1.0,

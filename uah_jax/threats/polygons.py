@@ -14,6 +14,8 @@ exactly like a threat whose nearest position is the nearest point of the area:
 :class:`StackedField` puts several fields side by side on the threat axis (e.g. the
 point threats' :class:`~uah_jax.StaticField` or a forecast's ``GridField`` plus the
 zones), and :func:`scenario_field` is the field of everything a scenario holds.
+:func:`polygon_d2` is the distance alone (no terrain), on edges from :func:`zone_edges`;
+the true exposure of a flown track uses it (``docs/model.md`` §7).
 
 Cost per call: O(K V P) for K zones of at most V edges and P points, on ``[K, V, P]``
 arrays (points minor). Edges are padded per zone with zero-length edges at the zone's
@@ -31,8 +33,8 @@ from uah_jax.geo.rings import edges
 from uah_jax.scenario import Scenario
 from uah_jax.terrain import Terrain
 
-__all__ = ["PolygonField", "StackedField", "polygon_field", "stack_fields", "add_zones",
-           "scenario_field"]
+__all__ = ["PolygonField", "StackedField", "polygon_field", "polygon_d2", "zone_edges",
+           "stack_fields", "add_zones", "scenario_field"]
 
 
 class PolygonField(NamedTuple):
@@ -57,27 +59,43 @@ class PolygonField(NamedTuple):
         """Squared distance (km²) to each zone and the terrain height (m) at the zone's
         nearest point, each ``[K, P]``; ``t`` unused (the zones are static)."""
         del t
-        ax, ay = self.a[..., 0:1], self.a[..., 1:2]  # [K, V, 1]
-        bx, by = self.b[..., 0:1], self.b[..., 1:2]
-        px, py = x[None, None, :], y[None, None, :]  # [1, 1, P]
-        dx, dy = bx - ax, by - ay
-        l2 = jnp.maximum(dx * dx + dy * dy, 1e-12)
-        s = jnp.clip(((px - ax) * dx + (py - ay) * dy) / l2, 0.0, 1.0)
-        nx, ny = ax + s * dx, ay + s * dy  # [K, V, P] nearest point of each edge
-        ex, ey = px - nx, py - ny
-        d2e = ex * ex + ey * ey
-        imin = jnp.argmin(d2e, axis=1)[:, None, :]  # [K, 1, P]
-        d2 = jnp.take_along_axis(d2e, imin, axis=1)[:, 0, :]
-        qx = jnp.take_along_axis(nx, imin, axis=1)[:, 0, :]
-        qy = jnp.take_along_axis(ny, imin, axis=1)[:, 0, :]
-        straddle = (ay > py) != (by > py)
-        safe = jnp.where(dy == 0, 1.0, dy)
-        xc = ax + (py - ay) * dx / safe
-        inside = (jnp.sum(straddle & (px < xc), axis=1) % 2) == 1  # [K, P]
-        d2 = jnp.where(inside, 0.0, d2)
-        qx = jnp.where(inside, x[None, :], qx)
-        qy = jnp.where(inside, y[None, :], qy)
+        d2, qx, qy = polygon_d2(self.a, self.b, x, y)
         return d2, self.terrain.height(qx, qy)
+
+
+def polygon_d2(a, b, x, y):
+    """Exact squared horizontal distance from points to polygons (0 inside).
+
+    Args:
+        a, b: ``[K, V, 2]`` edge end points of K zones, km (zero-length padding allowed).
+        x, y: ``[P]`` points, km.
+
+    Returns:
+        ``(d2, qx, qy)``, each ``[K, P]``: the squared distance (km²; 0 inside by the
+        even-odd rule over all of the zone's edges) and the nearest point of the zone
+        (the point itself inside).
+    """
+    ax, ay = a[..., 0:1], a[..., 1:2]  # [K, V, 1]
+    bx, by = b[..., 0:1], b[..., 1:2]
+    px, py = x[None, None, :], y[None, None, :]  # [1, 1, P]
+    dx, dy = bx - ax, by - ay
+    l2 = jnp.maximum(dx * dx + dy * dy, 1e-12)
+    s = jnp.clip(((px - ax) * dx + (py - ay) * dy) / l2, 0.0, 1.0)
+    nx, ny = ax + s * dx, ay + s * dy  # [K, V, P] nearest point of each edge
+    ex, ey = px - nx, py - ny
+    d2e = ex * ex + ey * ey
+    imin = jnp.argmin(d2e, axis=1)[:, None, :]  # [K, 1, P]
+    d2 = jnp.take_along_axis(d2e, imin, axis=1)[:, 0, :]
+    qx = jnp.take_along_axis(nx, imin, axis=1)[:, 0, :]
+    qy = jnp.take_along_axis(ny, imin, axis=1)[:, 0, :]
+    straddle = (ay > py) != (by > py)
+    safe = jnp.where(dy == 0, 1.0, dy)
+    xc = ax + (py - ay) * dx / safe
+    inside = (jnp.sum(straddle & (px < xc), axis=1) % 2) == 1  # [K, P]
+    d2 = jnp.where(inside, 0.0, d2)
+    qx = jnp.where(inside, x[None, :], qx)
+    qy = jnp.where(inside, y[None, :], qy)
+    return d2, qx, qy
 
 
 class StackedField(NamedTuple):
@@ -142,26 +160,48 @@ def polygon_field(scenario: Scenario, pad_to: int | None = None,
     size = k if pad_to is None else int(pad_to)
     if size < k:
         raise ValueError(f"`pad_to` (={pad_to}) must be >= the number of zones ({k})")
-    per = [edges([ring for poly in z.polygons for ring in poly]) for z in zones]
-    v_max = max([a.shape[0] for a, _ in per], default=1)
-    v = v_max if pad_edges is None else int(pad_edges)
-    if v < v_max:
-        raise ValueError(f"`pad_edges` (={pad_edges}) must be >= the largest zone's edge "
-                         f"count ({v_max})")
+    ez, bz = zone_edges(zones, pad_edges=pad_edges)
+    v = ez.shape[1]
     a = np.zeros((size, v, 2), np.float64)
     b = np.zeros((size, v, 2), np.float64)
+    a[:k], b[:k] = ez, bz
     radius = np.ones(size, np.float32)
     kind = np.zeros(size, np.int32)
     active = np.zeros(size, bool)
-    for i, (z, (ai, bi)) in enumerate(zip(zones, per)):
-        a[i], b[i] = ai[0], ai[0]
-        a[i, :len(ai)], b[i, :len(bi)] = ai, bi
+    for i, z in enumerate(zones):
         radius[i] = scenario.zone_margin_km(z)
         kind[i] = z.code
         active[i] = True
     f32 = jnp.float32
     return PolygonField(jnp.asarray(a, f32), jnp.asarray(b, f32), scenario.terrain_model(),
                         jnp.asarray(radius), jnp.asarray(kind), jnp.asarray(active))
+
+
+def zone_edges(zones, pad_edges: int | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """The edges of no-fly zones as ``(a, b)``, each ``[Z, V, 2]`` float64 km.
+
+    Every zone is padded to V edges with zero-length edges at its first vertex (which
+    change neither the distance nor the crossing count of :func:`polygon_d2`).
+
+    Args:
+        zones: :class:`~uah_jax.scenario.NoFlyZone` s.
+        pad_edges: V; default the largest zone's edge count (1 without zones).
+
+    Raises:
+        ValueError: ``pad_edges`` below the largest zone's edge count.
+    """
+    per = [edges([ring for poly in z.polygons for ring in poly]) for z in zones]
+    v_max = max([a.shape[0] for a, _ in per], default=1)
+    v = v_max if pad_edges is None else int(pad_edges)
+    if v < v_max:
+        raise ValueError(f"`pad_edges` (={pad_edges}) must be >= the largest zone's edge "
+                         f"count ({v_max})")
+    a = np.zeros((len(per), v, 2), np.float64)
+    b = np.zeros((len(per), v, 2), np.float64)
+    for i, (ai, bi) in enumerate(per):
+        a[i], b[i] = ai[0], ai[0]
+        a[i, :len(ai)], b[i, :len(bi)] = ai, bi
+    return a, b
 
 
 def add_zones(field, scenario: Scenario, pad_to: int | None = None):
