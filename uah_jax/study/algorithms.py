@@ -9,10 +9,21 @@ spent, and the iterations to converge (the paper's Tables 5-6).
   paper's SN = 50 and Table 4's ``limit`` = 5), ``max_evals=evals`` (exact);
 * ``planner``: :func:`uah_jax.plan_paths` (path problems only), when it exists;
 * peers a user would pick instead, from the optional ``bench`` extra, skipped with a
-  note when absent: ``evosax-cmaes``, ``evosax-de``, ``evosax-pso`` (population 50,
-  ``evals // 50`` generations, searching the box-normalised cube with candidates
-  clipped into it) and ``pygmo-abc`` (pygmo's C++ ``bee_colony``, test functions only,
-  one seed at a time in Python).
+  note when absent, each with its library's documented default parameters and nothing
+  tuned on the study's problems (docs/model.md §9.3):
+
+  - ``evosax-cmaes``, ``evosax-de``, ``evosax-pso``: population SN, searching the unit
+    cube mapped onto the box. evosax minimises. DE and PSO start from SN uniform points
+    (``evals - SN`` left, ``(evals - SN) // SN`` generations); CMA-ES from a uniform
+    mean with ``std_init`` = 0.3 of the cube's side (Hansen's tutorial), ``evals // SN``
+    generations. DE: DE/best/1/bin, F = 0.8, CR = 0.9. PSO: w = 0.75, c1 = 1.5,
+    c2 = 2.0, zero initial velocities, r1 and r2 drawn once per particle (evosax's
+    design, not the per-coordinate draw of most PSOs). Bounds: every candidate is
+    clipped into the cube, and that clipped point is evaluated and told; PSO's
+    velocity is zeroed on a clipped coordinate (absorbing walls, SPSO 2007);
+  - ``pygmo-abc``: pygmo's C++ ``bee_colony`` with its default ``limit`` = 20 and SN
+    food sources (test functions only, one seed at a time in Python), read at exactly
+    ``evals`` evaluations although a generation costs 2 SN.
 """
 
 from __future__ import annotations
@@ -201,6 +212,15 @@ def _run_planner(problem, keys, evals) -> Batch:
 
 
 # ------------------------------------------------------------------------------ evosax
+#
+# evosax's conventions (read from its source, 0.3.x): ``tell`` minimises the raw fitness
+# (these strategies' fitness shaping is the identity); DE and PSO take the evaluated initial
+# population in ``init(key, population, fitness, params)`` (PSO seeds its personal bests
+# from it, with zero velocities); CMA-ES takes a mean. None of them handles bounds.
+
+#: CMA-ES initial step size in the unit cube: sigma0 = 0.3 (b - a) with x0 uniform in the
+#: box (Hansen, "The CMA Evolution Strategy: A Tutorial", 2016, appendix A).
+CMAES_STD_INIT = 0.3
 
 
 def _evosax_strategy(name: str, dim: int):
@@ -210,11 +230,32 @@ def _evosax_strategy(name: str, dim: int):
     return cls(population_size=SN, solution=jnp.zeros(dim))
 
 
+def _evosax_params(name: str, es):
+    """evosax's documented defaults (``es.default_params``); CMA-ES's ``std_init`` is
+    :data:`CMAES_STD_INIT` (its default 1.0 is the width of the whole unit cube)."""
+    params = es.default_params
+    if name == "evosax-cmaes":
+        params = params.replace(std_init=CMAES_STD_INIT)
+    return params
+
+
+def _into_cube(name: str, u, state):
+    """Bound handling after ``ask``: ``u [SN, D]`` clipped into the unit cube, and the
+    clipped points are the ones evaluated and told (so a strategy's population is the
+    points it was scored on). For PSO, whose state also holds velocities, a clipped
+    coordinate's velocity is set to 0 (SPSO 2007's absorbing walls); kept, it would go on
+    pushing the particle into the wall for several generations."""
+    uc = jnp.clip(u, 0.0, 1.0)
+    if name == "evosax-pso":
+        state = state.replace(velocity=jnp.where(uc == u, state.velocity, 0.0))
+    return uc, state
+
+
 @functools.partial(jax.jit, static_argnames=("name", "objective", "gens"))
 def _evosax_batch(keys, lower, upper, data, *, name, objective, gens):
     dim = lower.shape[0]
     es = _evosax_strategy(name, dim)
-    params = es.default_params
+    params = _evosax_params(name, es)
     width = upper - lower
 
     def f_of(u):
@@ -223,27 +264,25 @@ def _evosax_batch(keys, lower, upper, data, *, name, objective, gens):
         return jnp.where(jnp.isfinite(f), f, jnp.inf)
 
     def one(key):
-        k_init, k_run = jax.random.split(key)
+        k_init, k_run = jax.random.split(key)  # (these strategies' init draws nothing)
         if name == "evosax-cmaes":
-            params_ = params.replace(std_init=0.3)
-            state = es.init(k_init, jnp.full((dim,), 0.5), params_)
+            state = es.init(k_init, jax.random.uniform(k_init, (dim,)), params)
             best0 = jnp.inf
             n0 = 0
         else:
-            params_ = params
             pop = jax.random.uniform(k_init, (SN, dim))
             fit = f_of(pop)
-            state = es.init(k_init, pop, fit, params_)
+            state = es.init(k_init, pop, fit, params)
             best0 = jnp.min(fit)
             n0 = SN
 
         def body(carry, k):
             state, best = carry
             k_ask, k_tell = jax.random.split(k)
-            u, state = es.ask(k_ask, state, params_)
-            u = jnp.clip(u, 0.0, 1.0)
+            u, state = es.ask(k_ask, state, params)
+            u, state = _into_cube(name, u, state)
             fit = f_of(u)
-            state, _ = es.tell(k_tell, u, fit, state, params_)
+            state, _ = es.tell(k_tell, u, fit, state, params)
             i = jnp.argmin(fit)
             better = fit[i] < best[0]
             best = (jnp.where(better, fit[i], best[0]),
@@ -263,7 +302,8 @@ def _run_evosax(name, problem, keys, evals) -> Batch:
     gens = max(1, gens_budget // SN)
     fn = functools.partial(_evosax_batch, keys, problem.lower, problem.upper, problem.data,
                            name=name, objective=problem.objective, gens=gens)
-    (f, x, hist, n0), sec, comp = _timed_twice(fn)
+    with jax.numpy_rank_promotion("allow"):  # evosax broadcasts [D] against [SN, D]
+        (f, x, hist, n0), sec, comp = _timed_twice(fn)
     n0 = np.asarray(n0)
     counts = n0[:, None] + SN * np.arange(1, gens + 1)[None, :]
     grid = eval_grid(evals)
@@ -325,19 +365,32 @@ def _np_functions():
 
 
 class _PygmoUDP:
-    """A pygmo user-defined problem around a NumPy objective of one point."""
+    """A pygmo user-defined problem around a NumPy objective of one point, counting the
+    evaluations: only the first ``budget`` enter the record (``best``, ``best_x`` and
+    ``trace``, the best-so-far after each counted evaluation), so a run that ends
+    mid-generation past the budget is read at exactly ``budget`` evaluations."""
 
-    def __init__(self, fn, lower, upper):
+    def __init__(self, fn, lower, upper, budget):
         self._fn, self._lo, self._hi = fn, lower, upper
+        self.budget = int(budget)
+        self.best, self.best_x, self.trace = np.inf, None, []
 
     def fitness(self, x):
-        return [self._fn(x)]
+        f = self._fn(x)
+        if len(self.trace) < self.budget:
+            if f < self.best:
+                self.best, self.best_x = f, np.array(x, np.float64)
+            self.trace.append(self.best)
+        return [f]
 
     def get_bounds(self):
         return (self._lo.tolist(), self._hi.tolist())
 
 
 def _run_pygmo(problem, keys: Sequence, evals) -> Batch:
+    """pygmo's ``bee_colony`` with its defaults (``limit`` = 20 trials) and ``SN`` food
+    sources; it spends ``2 SN`` evaluations a generation, so it runs enough generations to
+    pass the budget and is read at exactly ``evals`` (:class:`_PygmoUDP`)."""
     import pygmo as pg
 
     from uah_jax.optim import converged_at, n_iter_for
@@ -349,26 +402,32 @@ def _run_pygmo(problem, keys: Sequence, evals) -> Batch:
     want = float(problem.objective(jnp.asarray(mid, jnp.float32), problem.data))
     if not np.isclose(fn(mid, shift), want, rtol=1e-4, atol=1e-4):  # the twins agree
         raise RuntimeError(f"NumPy {problem.name} disagrees with uah_jax.testfns")
-    gens = n_iter_for(SN, None, int(evals))
+    evals = int(evals)
+    gens = n_iter_for(SN, None, evals)
     seeds = np.asarray(jax.random.key_data(keys))[:, -1].astype(np.int64) % (2**31)
-    finals, xs, hists, fevals = [], [], [], []
+    finals, xs, traces, gen_best = [], [], [], []
     t0 = time.perf_counter()
     for s in seeds:
-        prob = pg.problem(_PygmoUDP(lambda x: fn(np.asarray(x), shift), lo, hi))
-        algo = pg.algorithm(pg.bee_colony(gen=gens, limit=5, seed=int(s)))
-        algo.set_verbosity(1)  # one log line per generation, for the curve
+        prob = pg.problem(_PygmoUDP(lambda x: fn(np.asarray(x), shift), lo, hi, evals))
+        algo = pg.algorithm(pg.bee_colony(gen=gens, seed=int(s)))
+        algo.set_verbosity(1)  # one log line per generation, for the iterations to converge
         with _quiet_stdout():
             pop = algo.evolve(pg.population(prob, size=SN, seed=int(s)))
-        finals.append(float(pop.champion_f[0]))
-        xs.append(np.asarray(pop.champion_x))
+        udp = pop.problem.extract(_PygmoUDP)
+        trace = np.asarray(udp.trace, np.float64)
+        finals.append(float(udp.best))
+        xs.append(udp.best_x)
+        traces.append(trace)
         log = algo.extract(pg.bee_colony).get_log()  # (gen, fevals, best, current best)
-        hists.append(([row[1] for row in log], [row[2] for row in log]))
-        fevals.append(int(pop.problem.get_fevals()))
+        gen_best.append([trace[min(int(row[1]), len(trace)) - 1] for row in log])
     sec = time.perf_counter() - t0
-    width = max(len(h[0]) for h in hists)
-    counts = np.array([np.pad(h[0], (0, width - len(h[0])), mode="edge") for h in hists])
-    vals = np.array([np.pad(h[1], (0, width - len(h[1])), mode="edge") for h in hists])
+    n_evals = np.array([len(t) for t in traces])
+    width = n_evals.max()
+    vals = np.array([np.pad(t, (0, width - len(t)), mode="edge") for t in traces])
+    counts = np.broadcast_to(np.arange(1, width + 1), vals.shape)
+    per_gen = np.array([np.pad(g, (0, max(map(len, gen_best)) - len(g)), mode="edge")
+                        for g in gen_best])
     grid = eval_grid(evals)
     return Batch(np.asarray(finals), np.stack(xs), on_grid(counts, vals, grid), grid,
-                 np.asarray(fevals), np.zeros(len(seeds), np.int64),
-                 np.asarray(converged_at(vals)), sec, 0.0)
+                 n_evals, np.zeros(len(seeds), np.int64),
+                 np.asarray(converged_at(per_gen)), sec, 0.0)
