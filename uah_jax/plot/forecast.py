@@ -7,6 +7,9 @@ on that threat's whole forecast so growth and drift are visible.
 paper's Fig. 20; zones of sec. 3.2.4), the area swept by each zone over the horizon, the
 threats' observed positions and headings, and a zoomed panel per threat.
 :func:`plot_particle_tracks` shows a sample of the Monte Carlo particle tracks per threat.
+:func:`plot_distance_fields` shows the distance fields the cost reads (Remark 2) at a few
+times, with each threat's R_max iso-line, and :func:`plot_forecast_sweep` a per-threat
+quantity over time for several values of a forecast option (a sensitivity sweep).
 :func:`forecast_figures` writes all three for a scenario and its
 :class:`~uah_jax.threats.Forecast` as PNGs. The plotting functions take NumPy arrays and
 only draw; boundary cells come from :func:`uah_jax.threats.zones.zone_boundary`. How the
@@ -20,6 +23,7 @@ import os
 import numpy as np
 
 from uah_jax.plot._style import (
+    THREAT_CYCLE,
     draw_relief,
     finish_map_axes,
     map_and_panels,
@@ -31,7 +35,7 @@ from uah_jax.plot._style import (
 from uah_jax.threats.zones import zone_boundary
 
 __all__ = ["plot_diffusion_sequence", "plot_zone_boundaries", "plot_particle_tracks",
-           "forecast_figures"]
+           "plot_distance_fields", "plot_forecast_sweep", "forecast_figures"]
 
 
 def _grid_xy(shape, extent):
@@ -252,6 +256,141 @@ def plot_particle_tracks(tracks_x, tracks_y, heights, extent, *, n_tracks=25, ki
         zx.set_title(name, fontsize=8, color=colour)
         zx.tick_params(labelsize=7)
     fig.suptitle(title or "Monte Carlo particle tracks", fontsize=11)
+    return fig
+
+
+def plot_distance_fields(distance, heights, extent, *, times=None, radius=None, kinds=None,
+                         active=None, n_times=3, vmax_km=None, title=None, fig=None):
+    """Distance to the nearest no-fly zone at ``n_times`` times (Remark 2; §4.5).
+
+    Each panel shows, at one slice, the horizontal distance d_b (km) from every node to
+    the nearest zone node of any active threat (the minimum over threats, 0 inside a
+    zone; dark near a zone, light far from it), the zones themselves (white), and for
+    each threat the iso-line ``d_b = R_max`` of its own field (threat colour): a path
+    point inside that line is not clear of the threat (:func:`uah_jax.assess`).
+
+    Args:
+        distance: ``[K, S, H, W]`` distances, km (``Forecast.distance``).
+        heights: ``[H, W]`` terrain heights, m (contours under the field).
+        extent: ``(x_min, x_max, y_min, y_max)`` km.
+        times: ``[S]`` slice times, h (panel titles).
+        radius: ``[K]`` R_max, km (iso-lines; none when ``None``).
+        kinds: ``[K]`` type names or codes (labels and colours).
+        active: ``[K]`` bool; inactive (padded) threats are skipped.
+        n_times: panels (evenly spaced slices, first and last included).
+        vmax_km: top of the colour scale (default: twice the largest R_max, or the
+            largest finite distance).
+        title: figure title.
+        fig: a figure to draw into.
+
+    Returns:
+        The matplotlib ``Figure``: one map axes per picked slice (in time order), each
+        with one image, the minimum over active threats of ``distance`` at that slice;
+        the first holds the legend.
+    """
+    plt = pyplot()
+    d = np.asarray(distance, np.float64)
+    heights = np.asarray(heights, np.float64)
+    k_all = _active(d.shape[0], active)
+    cols = _pick_times(d.shape[1], n_times)
+    if fig is None:
+        fig = plt.figure(figsize=(4.2 * len(cols) + 1.0, 4.6), constrained_layout=True)
+    axes = fig.subplots(1, len(cols), squeeze=False)[0]
+    xs, ys = _grid_xy(d.shape[2:], extent)
+    if vmax_km is None:
+        finite = d[k_all][np.isfinite(d[k_all])]
+        vmax_km = (2.0 * float(np.max(np.asarray(radius)[k_all])) if radius is not None
+                   else float(finite.max()) if finite.size else 1.0)
+    for ax, s in zip(axes, cols):
+        nearest = np.min(d[k_all, s], axis=0) if k_all else np.full(d.shape[2:], np.inf)
+        im = ax.imshow(nearest, origin="lower", extent=extent, cmap="bone", vmin=0.0,
+                       vmax=vmax_km, interpolation="nearest")
+        if np.ptp(heights) > 0:
+            ax.contour(xs, ys, heights, levels=6, colors="k", linewidths=0.3, alpha=0.35)
+        inside = (nearest <= 0).astype(float)
+        if inside.any():
+            ax.contourf(xs, ys, inside, levels=[0.5, 1.5], colors=["white"], alpha=0.9)
+        for k in k_all:
+            name, colour = threat_label(k, kinds)
+            if radius is not None and np.any(d[k, s] <= float(radius[k])):
+                ax.contour(xs, ys, d[k, s], levels=[float(radius[k])], colors=[colour],
+                           linewidths=1.4)
+            ax.plot([], [], color=colour, lw=2, label=f"{name}: d_b = R_max")
+        finish_map_axes(ax, extent)
+        if ax is not axes[0]:
+            ax.get_legend().remove()
+        if times is not None:
+            ax.set_title(f"t = {float(np.asarray(times)[s]) * 60:.0f} min", fontsize=9)
+    fig.colorbar(im, ax=list(axes), shrink=0.85, label="distance to the nearest zone d_b (km)")
+    fig.suptitle(title or "Distance fields of the dynamic no-fly zones (zones in white)",
+                 fontsize=11)
+    return fig
+
+
+def plot_forecast_sweep(times, values, labels, *, kinds=None, active=None, ylabel="",
+                        title=None, fig=None):
+    """A per-threat quantity over time for several values of a swept option.
+
+    One panel per active threat, one line per swept value (in ``labels`` order). With a
+    batch axis (e.g. forecasts from several keys) the line is the mean over the batch
+    and a band spans its minimum to maximum, showing the Monte Carlo spread.
+
+    Args:
+        times: ``[S]`` slice times, h.
+        values: ``[V, K, S]``, or ``[V, B, K, S]`` with a batch axis.
+        labels: ``[V]`` legend labels, one per swept value.
+        kinds: ``[K]`` type names or codes (panel titles).
+        active: ``[K]`` bool; inactive (padded) threats are skipped.
+        ylabel: y-axis label (e.g. ``"zone area (km²)"``).
+        title: figure title.
+        fig: a figure to draw into.
+
+    Returns:
+        The matplotlib ``Figure``: one axes per active threat whose first ``V`` lines
+        are the (mean) curves, in ``labels`` order, over ``times`` in minutes.
+
+    Raises:
+        ValueError: if ``values`` is not 3- or 4-dimensional, or ``labels`` and
+            ``values`` disagree in length.
+    """
+    plt = pyplot()
+    v = np.asarray(values, np.float64)
+    if v.ndim == 3:
+        v = v[:, None]
+    if v.ndim != 4:
+        raise ValueError(f"`values` must be [V, K, S] or [V, B, K, S], got shape "
+                         f"{np.shape(values)}")
+    labels = list(labels)
+    if len(labels) != v.shape[0]:
+        raise ValueError(f"`labels` has {len(labels)} entries for {v.shape[0]} swept values")
+    minutes = 60.0 * np.asarray(times, np.float64)
+    k_all = _active(v.shape[2], active)
+    ncol = min(max(len(k_all), 1), 4)
+    nrow = int(np.ceil(max(len(k_all), 1) / ncol))
+    if fig is None:
+        fig = plt.figure(figsize=(3.6 * ncol + 0.6, 2.9 * nrow + 0.5), constrained_layout=True)
+    axes = fig.subplots(nrow, ncol, squeeze=False).ravel()
+    for ax in axes[len(k_all):]:
+        ax.set_visible(False)
+    for ax, k in zip(axes, k_all):
+        band = []
+        for i, lab in enumerate(labels):
+            colour = THREAT_CYCLE[i % len(THREAT_CYCLE)]
+            ax.plot(minutes, v[i, :, k].mean(axis=0), color=colour, lw=1.6, label=lab)
+            if v.shape[1] > 1:
+                band.append((v[i, :, k].min(axis=0), v[i, :, k].max(axis=0), colour))
+        for lo, hi, colour in band:
+            ax.fill_between(minutes, lo, hi, color=colour, alpha=0.2, lw=0)
+        name, colour = threat_label(k, kinds)
+        ax.set_title(name, fontsize=9, color=colour)
+        ax.set_xlabel("t (min)", fontsize=8)
+        ax.set_ylabel(ylabel, fontsize=8)
+        ax.tick_params(labelsize=7)
+        ax.grid(alpha=0.3)
+    if k_all:
+        axes[0].legend(fontsize=7)
+    if title:
+        fig.suptitle(title, fontsize=10)
     return fig
 
 

@@ -4,7 +4,8 @@
   over seeds as a line, the interquartile range as a band (log scale when positive);
 * :func:`plot_finals` — final values per algorithm as box plots, one panel per problem;
 * :func:`plot_success` — success rates (feasible and clear) per algorithm and map;
-* :func:`plot_best_paths` — the best path of each algorithm over the terrain.
+* :func:`plot_best_paths` — the best path of each algorithm over the terrain;
+* :func:`plot_sweeps` — final values against a swept option (median, IQR band, seeds).
 """
 
 from __future__ import annotations
@@ -13,7 +14,7 @@ import numpy as np
 
 from uah_jax.plot._style import THREAT_CYCLE, pyplot
 
-__all__ = ["plot_convergence", "plot_finals", "plot_success", "plot_best_paths"]
+__all__ = ["plot_convergence", "plot_finals", "plot_success", "plot_best_paths", "plot_sweeps"]
 
 
 def _colour(i: int) -> str:
@@ -137,3 +138,60 @@ def plot_best_paths(scenario, paths: dict, *, title: str | None = None, fig=None
 
     return plot_scenario(scenario, paths=list(paths.values()), labels=list(paths),
                          title=title, fig=fig)
+
+
+def plot_sweeps(sweeps: dict, *, ylabel: str = "final objective", title: str | None = None,
+                fig=None):
+    """Final values against a swept option, one panel per sweep.
+
+    Each panel shows every seed's final value as a dot, the median over seeds as a line
+    and the interquartile range as a band. The y axis is logarithmic when every value
+    is positive; the x axis when the swept values are positive and span a factor of 50
+    or more.
+
+    Args:
+        sweeps: x-axis label -> ``(values [V], finals [V, N])``: the swept values and
+            the final objective of ``N`` seeds at each (e.g. from a ``jax.vmap`` over
+            ``tau1``, nested over keys).
+        ylabel: y-axis label of the first panel.
+        title: figure title.
+        fig: a figure to draw into.
+
+    Returns:
+        The matplotlib ``Figure``: one axes per sweep, in ``sweeps`` order, whose first
+        line is the median over seeds against the swept values.
+
+    Raises:
+        ValueError: if ``finals`` is not ``[V, N]`` for ``V`` swept values.
+    """
+    plt = pyplot()
+    n = max(len(sweeps), 1)
+    if fig is None:
+        fig = plt.figure(figsize=(4.0 * n + 0.4, 3.6), constrained_layout=True)
+    axes = fig.subplots(1, n, squeeze=False)[0]
+    for i, (ax, (name, (values, finals))) in enumerate(zip(axes, sweeps.items())):
+        x = np.asarray(values, np.float64).reshape(-1)
+        f = np.asarray(finals, np.float64)
+        if f.ndim != 2 or f.shape[0] != x.shape[0]:
+            raise ValueError(f"sweep {name!r}: `finals` must be [V, N] with V = {x.shape[0]}, "
+                             f"got shape {f.shape}")
+        finite = np.where(np.isfinite(f), f, np.nan)
+        q25, q50, q75 = np.nanpercentile(finite, [25, 50, 75], axis=1)
+        colour = _colour(i)
+        ax.plot(x, q50, "-o", color=colour, lw=1.8, ms=4, label="median")
+        ax.fill_between(x, q25, q75, color=colour, alpha=0.2, lw=0, label="IQR")
+        ax.plot(np.repeat(x, f.shape[1]), f.reshape(-1), ".", color="k", ms=2.5, alpha=0.45,
+                label="seeds")
+        if np.all(finite[np.isfinite(finite)] > 0):
+            ax.set_yscale("log")
+        if np.all(x > 0) and x.max() / x.min() >= 50:
+            ax.set_xscale("log")
+        ax.set_xlabel(name, fontsize=8)
+        ax.tick_params(labelsize=7)
+        ax.grid(alpha=0.3)
+        if i == 0:
+            ax.set_ylabel(ylabel, fontsize=8)
+            ax.legend(fontsize=7)
+    if title:
+        fig.suptitle(title, fontsize=10)
+    return fig
