@@ -202,3 +202,13 @@ def test_cli_bench_user_errors_are_one_line(tmp_path):
         lines = res.stderr.strip().splitlines()
         assert len(lines) == 1 and lines[0].startswith("uah-jax: error:"), res.stderr
         assert needle in lines[0]
+
+
+def test_cells_of_a_problem_share_one_compiled_assessment(tiny):
+    from uah_jax.study import runner
+
+    before = runner._batch_assess()._cache_size()
+    assert before >= 1  # the tiny study's map1 cells were assessed
+    again = study.run(["map1"], ALGOS, out=None, progress=None, pictures=False, **TINY)
+    assert set(again.cells["map1"]) == set(ALGOS)
+    assert runner._batch_assess()._cache_size() == before  # no new program per cell
