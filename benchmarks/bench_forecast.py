@@ -36,8 +36,6 @@ from uah_jax.study.timing import machine, write_json
 from uah_jax.study.timing import timed as _timed
 from uah_jax.threats import _forecast as fmod
 from uah_jax.threats.diffusion import diffuse
-from uah_jax.threats.distance import zone_distance_table
-from uah_jax.threats.grid_field import FAR_KM
 from uah_jax.threats.zones import no_fly_zones
 
 RESULTS = os.path.join(os.path.dirname(__file__), "results", "bench_forecast.json")
@@ -96,15 +94,10 @@ def stage_split(scenario, reps, **options):
     zones = zon(prob)
     k, s = zones.shape[:2]
 
-    def dist(z, o):
-        zs = jnp.swapaxes(z, 0, 1).reshape((s * k, crop, crop))
-        os_ = jnp.swapaxes(o, 0, 1).reshape((s * k, 2))
-        d, hh, ex = zone_distance_table(zs, os_, (h, w), terrain.cell_km, terrain.heights,
-                                        rows=rows)
-        tab = jnp.stack([jnp.minimum(d, FAR_KM), hh], -1).astype(jnp.float16)
-        return tab.reshape((h, w, s, k, 2))
-
-    out["distance+pack"] = timed(jax.jit(dist), zones, origin, reps=reps)
+    # The table as the forecast builds it: the keys and the decoding as two programs.
+    out["distance+pack"] = timed(
+        lambda z, o: fmod._table_stage(z, o, terrain, rows=rows, field_dtype="float32")[0],
+        zones, origin, reps=reps)
     return out, n_slices
 
 

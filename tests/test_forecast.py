@@ -189,7 +189,7 @@ def test_forecast_shapes_and_probabilities(fc1, map1):
 
 
 def test_forecast_deterministic_and_no_recompilation(fc1, map1):
-    before = fmod._pipeline_jit._cache_size()
+    before = fmod._zone_stage_jit._cache_size()
     again = uah_jax.threats.forecast(jax.random.key(0), map1, horizon_h=0.5, **OPTS)
     other = uah_jax.threats.forecast(jax.random.key(1), map1, horizon_h=0.5, coverage=0.9,
                                      sigma=2.1, **OPTS)
@@ -197,7 +197,7 @@ def test_forecast_deterministic_and_no_recompilation(fc1, map1):
         x=jnp.asarray([30.0, 90.0, 150.0, 170.0]))
     moved = uah_jax.threats.forecast(jax.random.key(2), map1, t0=0.25, horizon_h=0.5,
                                      states=states, **OPTS)
-    assert fmod._pipeline_jit._cache_size() == before  # same shapes: one program
+    assert fmod._zone_stage_jit._cache_size() == before  # same shapes: one program
     for a, b in zip(jax.tree.leaves(fc1), jax.tree.leaves(again)):
         assert np.array_equal(np.asarray(a), np.asarray(b))
     assert not np.array_equal(np.asarray(fc1.tracks.x), np.asarray(other.tracks.x))

@@ -92,18 +92,18 @@ def test_paper_reading_is_unchanged_bit_for_bit():
 def test_loop_over_coverage_and_sigma_compiles_once(key):
     sc = flat(TWO)
     opts = dict(horizon_h=0.2, max_sigma=3.0, particles=24, crop_cells=40, distance_rows=40)
-    before = fmod._pipeline_jit._cache_size()
+    before = fmod._zone_stage_jit._cache_size()
     taus = []
     for c in (0.8, 0.9, 0.95):
         for s in (1.0, 2.0, 3.0):
             taus.append(np.asarray(uah_jax.forecast(key, sc, coverage=c, sigma=s, **opts).tau))
-    assert fmod._pipeline_jit._cache_size() - before == 1
+    assert fmod._zone_stage_jit._cache_size() - before == 1
     assert not np.array_equal(taus[0], taus[-1])
     # t0 and states reach the program as data too
     st = uah_jax.threats.initial_states(sc)._replace(x=jnp.asarray([25.0, 30.0]))
     uah_jax.forecast(key, sc, 0.5, states=st, coverage=0.7, sigma=0.5, obs_sigma_km=0.5,
                      flat_deg=1.0, lookahead_cells=2.0, mu=0.1, **opts)
-    assert fmod._pipeline_jit._cache_size() - before == 1
+    assert fmod._zone_stage_jit._cache_size() - before == 1
 
 
 def test_vmap_over_coverage_equals_loop(key):

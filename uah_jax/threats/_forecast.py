@@ -13,7 +13,7 @@ program:
 4. **zones**: the highest-density region holding ``coverage`` of the mass
    (:mod:`uah_jax.threats.zones`);
 5. **distance**: the distance (km) from every node of the map to the nearest zone node,
-   and that node's terrain height (:func:`~uah_jax.threats.distance.zone_distance_table`);
+   and that node's terrain height (:func:`~uah_jax.threats.distance.zone_distance_keys`);
 6. **pack** them for the cost as a :class:`~uah_jax.threats.grid_field.GridField`.
 
 Slice ``s`` is at time ``t0 + s · dt_h`` (slice 0 = the observed state); the motion step
@@ -60,7 +60,7 @@ from uah_jax.scenario import Scenario
 from uah_jax.terrain import Terrain
 from uah_jax.threats import motion as _motion
 from uah_jax.threats.diffusion import diffuse
-from uah_jax.threats.distance import zone_distance_table
+from uah_jax.threats.distance import decode_keys, zone_distance_keys
 from uah_jax.threats.grid_field import FAR_KM, GridField
 from uah_jax.threats.motion import StepParams, ThreatState
 from uah_jax.threats.slots import threat_slots
@@ -470,33 +470,49 @@ def _zone_stage(key, init, params, terrain, kernel, coverage, obs_sigma, t0, rad
                     kind, active, terrain.x_min, terrain.y_min, terrain.cell_km)
 
 
-def _table_stage(zones, origin, terrain, *, rows: int, field_dtype: str):
-    """Stage 5–6: ``(table [H, W, S, K, 2], exact [K, S])`` of zone crops ``[K, S, C, C]``."""
+def _keys_stage(zones, origin, terrain, *, rows: int):
     h, w = terrain.heights.shape
     k, s, crop = zones.shape[:3]
-    rows = int(min(rows, crop))
     # Distances in the table's [H, W, S, K] order: slice-major N = s * K + k.
     zs = jnp.swapaxes(zones, 0, 1).reshape((s * k, crop, crop))
     os_ = jnp.swapaxes(origin, 0, 1).reshape((s * k, 2))
-    pairs, exact = zone_distance_table(zs, os_, (h, w), terrain.cell_km, terrain.heights,
-                                       rows=rows, pairs=True)
-    table = jnp.minimum(pairs, FAR_KM)  # the heights (m) are below FAR_KM anyway
-    table = table.astype(jnp.dtype(field_dtype)).reshape((h, w, s, k, 2))
-    return table, jnp.swapaxes(exact.reshape((s, k)), 0, 1)
+    key, exact, code = zone_distance_keys(zs, os_, (h, w), terrain.cell_km, terrain.heights,
+                                          rows=int(min(rows, crop)))
+    return key, jnp.swapaxes(exact.reshape((s, k)), 0, 1), code
+
+
+def _pack_stage(key, code, cell_km, *, k: int, field_dtype: str):
+    h, w, n = key.shape
+    table = jnp.minimum(decode_keys(key, code, cell_km, pairs=True), FAR_KM)
+    return table.astype(jnp.dtype(field_dtype)).reshape((h, w, n // k, k, 2))
+
+
+_zone_stage_jit = jax.jit(_zone_stage, static_argnames=("cfg", "n_slices"))
+_keys_stage_jit = jax.jit(_keys_stage, static_argnames=("rows",))
+_pack_stage_jit = jax.jit(_pack_stage, static_argnames=("k", "field_dtype"))
+
+
+def _table_stage(zones, origin, terrain, *, rows: int, field_dtype: str):
+    """Stages 5–6: ``(table [H, W, S, K, 2], exact [K, S])`` of zone crops ``[K, S, C, C]``:
+    the exact distance keys, then the decoded, interleaved table, as **two** programs.
+    (In one program XLA fuses the 48-term chain of mins into the strided decoding of
+    both table lanes and runs it once per lane, unvectorised: ~3-8x slower on Map 2.)
+    Under an outer ``jit``/``vmap`` the two are traced together and fuse anyway: correct,
+    only slower."""
+    key, exact, code = _keys_stage_jit(zones, origin, terrain, rows=rows)
+    table = _pack_stage_jit(key, code, terrain.cell_km, k=zones.shape[0],
+                            field_dtype=field_dtype)
+    return table, exact
 
 
 def _pipeline(key, init, params, terrain, kernel, coverage, obs_sigma, t0, radius, kind,
               active, *, cfg: ForecastConfig, n_slices: int) -> Forecast:
-    fc = _zone_stage(key, init, params, terrain, kernel, coverage, obs_sigma, t0, radius,
-                     kind, active, cfg=cfg, n_slices=n_slices)
+    """The whole forecast (stages 1–6): the zones program, then the table's two."""
+    fc = _zone_stage_jit(key, init, params, terrain, kernel, coverage, obs_sigma, t0,
+                         radius, kind, active, cfg=cfg, n_slices=n_slices)
     table, exact = _table_stage(fc.zone_crop, fc.origin, terrain, rows=cfg.distance_rows,
                                 field_dtype=cfg.field_dtype)
     return fc._replace(table=table, exact=exact)
-
-
-_zone_stage_jit = jax.jit(_zone_stage, static_argnames=("cfg", "n_slices"))
-_table_stage_jit = jax.jit(_table_stage, static_argnames=("rows", "field_dtype"))
-_pipeline_jit = jax.jit(_pipeline, static_argnames=("cfg", "n_slices"))
 
 
 # ---------------------------------------------------------------------------------------
@@ -728,7 +744,7 @@ def forecast(key, scenario: Scenario, t0: float = 0.0, horizon_h: float | None =
         >>> taus = jax.vmap(lambda c: uah_jax.forecast(
         ...     jax.random.key(0), sc, coverage=c, particles=64).tau)(jnp.array([0.8, 0.9]))
     """
-    return _run(key, scenario, t0, horizon_h, states, options, _pipeline_jit)
+    return _run(key, scenario, t0, horizon_h, states, options, _pipeline)
 
 
 def forecast_zones(key, scenario: Scenario, t0: float = 0.0, horizon_h: float | None = None,
@@ -756,8 +772,8 @@ def add_table(fc: Forecast, scenario: Scenario, *, distance_rows: int = 48,
     cfg = ForecastConfig(distance_rows=min(int(distance_rows), fc.zone_crop.shape[-1]),
                          crop_cells=fc.zone_crop.shape[-1], field_dtype=field_dtype,
                          check=check)
-    table, exact = _table_stage_jit(fc.zone_crop, fc.origin, scenario.terrain_model(),
-                                    rows=cfg.distance_rows, field_dtype=cfg.field_dtype)
+    table, exact = _table_stage(fc.zone_crop, fc.origin, scenario.terrain_model(),
+                                rows=cfg.distance_rows, field_dtype=cfg.field_dtype)
     out = fc._replace(table=table, exact=exact)
     if check and not any(_is_tracer(leaf) for leaf in jax.tree.leaves(out)):
         _warn(out, fits=False, exact=True, stacklevel=3)

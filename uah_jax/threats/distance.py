@@ -35,7 +35,7 @@ import jax.numpy as jnp
 from jax import lax
 
 __all__ = ["distance_transform", "distance_transform_full", "zone_distance_table",
-           "DistanceResult"]
+           "zone_distance_keys", "decode_keys", "KeyCode", "DistanceResult"]
 
 
 class DistanceResult(NamedTuple):
@@ -179,6 +179,15 @@ def distance_transform(mask, cell_km, *, window: int | None = None):
 # Forecast distance fields: zones held in crops, results in the cost's table layout
 # ---------------------------------------------------------------------------------------
 
+class KeyCode(NamedTuple):
+    """How :func:`decode_keys` reads the keys of :func:`zone_distance_keys`."""
+
+    hb: int  # low bits holding the quantised height
+    sentinel: int  # row distance meaning "no zone cell in this row"
+    h_lo: jnp.ndarray  # lowest terrain height, m
+    scale: jnp.ndarray  # quantisation levels per m
+
+
 _HQ = 16  # bits of the quantised height (0.1 m steps) carried through the row pass
 
 
@@ -198,10 +207,10 @@ def _local_row_pass(mask, hq, sentinel: int):
     return g, hsel
 
 
-def zone_distance_table(zones, origin, shape: tuple[int, int], cell_km, heights, *,
-                        rows: int = 16, pairs: bool = False):
-    """Distance (km) from every node of the full grid to the nearest zone node, and that
-    node's terrain height (m), for zones held in crops; output in the cost's layout.
+def zone_distance_keys(zones, origin, shape: tuple[int, int], cell_km, heights, *,
+                       rows: int = 16):
+    """The squared distance (cells) from every node of the full grid to the nearest zone
+    node, packed with that node's quantised terrain height, for zones held in crops.
 
     The forecast keeps each (threat, slice) zone in a ``[C, C]`` crop at ``origin``
     (zones are small; see :mod:`uah_jax.threats._forecast`). The same two exact passes as
@@ -231,11 +240,12 @@ def zone_distance_table(zones, origin, shape: tuple[int, int], cell_km, heights,
         heights: ``[H, W]`` terrain heights, m.
         rows: rows of the column pass (static), ``<= C``.
 
-        pairs: return ``(table [H, W, N, 2], exact)`` with distance and height
-            interleaved (the cost table's layout) instead of two arrays.
-
     Returns:
-        ``(distance [H, W, N] km, height [H, W, N] m, exact [N] bool)``.
+        ``(key [H, W, N] int32, exact [N] bool, code)``: the integer keys
+        ``(d^2 << hb) | q`` (squared distance in cells, quantised height) that
+        :func:`decode_keys` turns into distances and heights with ``code``. Keep the
+        two in separate jitted programs where speed matters: fused, XLA recomputes the
+        chain of mins for each decoded output (see :func:`uah_jax.threats._forecast`).
     """
     zones = jnp.asarray(zones, bool)
     n, c, c2 = zones.shape
@@ -287,22 +297,40 @@ def zone_distance_table(zones, origin, shape: tuple[int, int], cell_km, heights,
     # into column-major layouts and the loop below reads them with a stride.)
     ga2, gb2 = lax.optimization_barrier((ga.reshape((wr, w * n)), gb.reshape((wr, h * n))))
     # One fused chain of integer mins; the nearest node's height rides in the low bits.
-    # The chain runs on a trailing axis of 2 (both lanes compute the same key) and the
-    # lanes then decode to (distance, height): the output is already the cost table's
-    # interleaved [..., 2] layout, in one vectorised loop. (Stacking two decoded [H, W, N]
-    # arrays instead makes XLA fuse the chain into a strided concatenate, computed once
-    # per lane without vectorisation: ~8x slower on Map 2.)
     key = None
     for k in range(wr):
-        term = ga2[k].reshape((1, w, n, 1)) + gb2[k].reshape((h, 1, n, 1))
-        term = jnp.broadcast_to(term, (h, w, n, 2))
+        term = ga2[k].reshape((1, w, n)) + gb2[k].reshape((h, 1, n))  # [H, W, N]
         key = term if key is None else jnp.minimum(key, term)
+    return key, exact, KeyCode(hb, sentinel, h_lo, scale)
+
+
+def decode_keys(key, code: KeyCode, cell_km, *, pairs: bool = False):
+    """Distances (km, +inf where nothing was found) and nearest-zone heights (m) of the
+    keys of :func:`zone_distance_keys`: two ``[H, W, N]`` arrays, or with ``pairs`` one
+    ``[H, W, N, 2]`` array in the cost table's interleaved layout."""
+    hb, sentinel, h_lo, scale = code
+    levels = 2**hb - 1
+    if pairs:
+        key = jnp.broadcast_to(key[..., None], key.shape + (2,))
     dist2 = key >> hb
     found = dist2 < sentinel * sentinel
-    lane = lax.broadcasted_iota(jnp.int32, key.shape, 3)
-    out = jnp.where(lane == 0,
-                    jnp.where(found, jnp.sqrt(dist2.astype(jnp.float32)) * cell_km, jnp.inf),
-                    jnp.where(found, h_lo + (key & levels).astype(jnp.float32) / scale, 0.0))
+    dist = jnp.where(found, jnp.sqrt(dist2.astype(jnp.float32)) * cell_km, jnp.inf)
+    height = jnp.where(found, h_lo + (key & levels).astype(jnp.float32) / scale, 0.0)
     if pairs:
-        return out, exact
-    return out[..., 0], out[..., 1], exact
+        lane = lax.broadcasted_iota(jnp.int32, key.shape, key.ndim - 1)
+        return jnp.where(lane == 0, dist, height)
+    return dist, height
+
+
+def zone_distance_table(zones, origin, shape: tuple[int, int], cell_km, heights, *,
+                        rows: int = 16):
+    """Distance (km) from every node of the full grid to the nearest zone node, and that
+    node's terrain height (m), for zones held in crops: :func:`zone_distance_keys`
+    then :func:`decode_keys`.
+
+    Returns:
+        ``(distance [H, W, N] km, height [H, W, N] m, exact [N] bool)``.
+    """
+    key, exact, code = zone_distance_keys(zones, origin, shape, cell_km, heights, rows=rows)
+    dist, height = decode_keys(key, code, cell_km)
+    return dist, height, exact
