@@ -16,6 +16,7 @@ from uah_jax.mission import (
     optim_planner,
     world_keys,
 )
+from uah_jax.mission import driver as _driver
 from uah_jax.scenario import MotionParams, MotionTable, Scenario, TerrainSpec, Threat
 from uah_jax.threats import _forecast
 
@@ -127,13 +128,15 @@ def test_replanning_does_not_recompile():
             n_waypoints=5, forecast_options=FOPTS, world_key=jax.random.key(5))
     assert m.n_replans >= 1
     assert TRACES["n"] <= 1  # 0 if an earlier test compiled these shapes already
-    before = _forecast._pipeline_jit._cache_size()
+    programs = (_forecast._zone_stage_jit, _forecast._keys_stage_jit,
+                _driver._forecast_margins, _driver._assess)
+    before = [p._cache_size() for p in programs]
     TRACES["n"] = 0
     m2 = fly(jax.random.key(3), CROSS, strategy="replan", planner=near_straight,
              n_waypoints=5, forecast_options=FOPTS, world_key=jax.random.key(6))
     assert m2.n_replans >= 1 and len(m2.plans) > 1
     assert TRACES["n"] == 0  # new forecasts, starts and times are data
-    assert _forecast._pipeline_jit._cache_size() == before
+    assert [p._cache_size() for p in programs] == before
 
 
 def test_save_load_round_trip(cross_mission, tmp_path):

@@ -109,8 +109,8 @@ def test_every_strategy_plans_and_warns_against_the_zone(straight):
         # the straight line crosses the box: the field the plan was assessed on has it
         assert p.intrusions[1] > 0 and p.closest_km[1] == pytest.approx(-1.0) and not p.clear
         if strat in ("replan", "static-replan"):
-            # the rest of the plan is inside the zone at once: a warning and a replan,
-            # whose old margin sees the zone
+            # the gun drives onto the line: a warning and a replan, whose old margin
+            # sees the zone the rest of the plan is in
             assert m.n_replans >= 1
             assert m.plans[1].old_margin_km.shape == (2,)
             assert m.plans[1].old_margin_km[1] <= 0.0
@@ -180,14 +180,14 @@ def test_evaluate_plans_counts_the_zone_as_fly_does(straight):
 def test_replanning_with_zones_does_not_recompile():
     m = _fly("replan", key=2, world=6)
     assert m.n_replans >= 1
-    caches = (_forecast._pipeline_jit._cache_size(), _driver._assess._cache_size(),
-              _driver._rest_hits._cache_size())
+    programs = (_forecast._zone_stage_jit, _forecast._keys_stage_jit,
+                _driver._assess, _driver._forecast_margins, _driver._field_margins)
+    caches = [p._cache_size() for p in programs]
     TRACES["n"] = 0
     m2 = _fly("replan", key=3, world=7)
     assert m2.n_replans >= 1 and len(m2.plans) > 1
     assert TRACES["n"] == 0  # new forecasts (with the same zones), starts, times are data
-    assert (_forecast._pipeline_jit._cache_size(), _driver._assess._cache_size(),
-            _driver._rest_hits._cache_size()) == caches
+    assert [p._cache_size() for p in programs] == caches
 
 
 def test_save_load_round_trip_with_zones(straight, tmp_path):
@@ -262,3 +262,33 @@ def test_cli_plan_export_with_zones(tmp_path):
     _fence_box(json.loads(out.read_text()))
     m = Mission.load(tmp_path / "out")
     assert m.kinds == ["gun", "zone"] and m.plans[0].closest_km.shape == (2,)
+
+
+@pytest.mark.parametrize("strategy", ["static-replan", "replan"])
+def test_warning_criteria_on_an_unchanged_zone(strategy):
+    """warn="new" (default): a plan made through the box does not warn for the same,
+    unchanged conflict; warn="any": it warns (and replans) at every check."""
+    sc = _quiet()
+    kw = dict(strategy=strategy, planner=near_straight, n_waypoints=5, forecast_options=FOPTS,
+              world_key=jax.random.key(5), max_steps=12)
+    new = fly(jax.random.key(1), sc, **kw)
+    assert new.plans[0].intrusions[1] > 0  # the plan crosses the box
+    assert new.n_replans == 0
+    every = fly(jax.random.key(1), sc, warn="any", **kw)
+    assert every.n_replans >= 3  # at the checks until the box is behind
+    for p in every.plans[1:]:
+        assert p.old_margin_km[1] <= 0.0
+
+
+def _quiet():
+    import dataclasses
+
+    still = Threat("gun", 45.0, 55.0, heading_deg=90, speed_kmh=0.0, radius_km=8.0)
+    return dataclasses.replace(ZONED, threats=(still,))
+
+
+@pytest.mark.parametrize("kw, match", [(dict(warn="maybe"), "warn"),
+                                       (dict(warn_tol_km=-1.0), "warn_tol_km")])
+def test_warning_options_are_validated(kw, match):
+    with pytest.raises(ValueError, match=match):
+        fly(jax.random.key(0), ZONED, **kw)

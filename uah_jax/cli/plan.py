@@ -186,11 +186,14 @@ def run(args) -> int:
 
 
 def format_comparison(cmp: dict) -> str:
-    """The strategies' exposure as a table."""
+    """The strategies' exposure as a table (with the success rate of their plans)."""
     lines = [f"{'strategy':<15}{'worlds':>7}{'exposure min':>14}{'exposed km':>12}"
-             f"{'frac exposed':>14}{'length km':>11}{'compute s':>11}"]
+             f"{'frac exposed':>14}{'plans ok':>10}{'replans':>9}{'length km':>11}"
+             f"{'compute s':>11}"]
     for s, r in cmp.items():
         lines.append(f"{s:<15}{r['worlds']:>7d}{r['mean_time_min']:>14.2f}"
                      f"{r['mean_distance_km']:>12.2f}{r['frac_exposed']:>14.2f}"
+                     f"{r.get('plan_success', float('nan')):>10.0%}"
+                     f"{r.get('replans', float('nan')):>9.1f}"
                      f"{r['path_length_km']:>11.1f}{r['compute_s']:>11.2f}")
     return "\n".join(lines)

@@ -9,14 +9,17 @@
    UAH's constant speed along the plan; the true threats move (one realisation of the
    motion model from a separate world key, :mod:`uah_jax.mission.world`);
 3. **observe** them (position noise ``obs_sigma_km``, intentions known) and refresh the
-   forecast from the observation every ``predict_every`` steps, with the same number of
-   slices as the pre-plan's (its horizon reaches past the pre-plan's arrival at T);
-4. **warn**: if the rest of the plan, timed at the UAH's speed, comes within a threat's
-   R_max (or a no-fly zone's margin) of the newest forecast (``d_b <= R_max`` at its
-   arrival time) within ``lookahead_h`` (default: the whole rest), record a collision
-   warning point at the current position and **replan** from it to T with the same n:
-   the new forecast, start and time reach the compiled solve as data, so nothing
-   recompiles;
+   forecast's zones from the observation every ``predict_every`` steps, with the same
+   number of slices as the pre-plan's (its horizon reaches past the pre-plan's arrival
+   at T); the distance table is computed only when a plan is made;
+4. **warn**: if a point of the rest of the plan, timed at the UAH's speed, comes within
+   a threat's R_max (or a no-fly zone's margin) of the newest forecast's zones
+   (``d_b <= R_max`` at its arrival time) within ``lookahead_h`` (default: the whole
+   rest) — with ``warn="new"`` (default) only where that conflict is new or deeper than
+   in the field the plan was made against (the plan "meets a changed zone") — record a
+   collision warning point at the current position and **replan** from it to T with the
+   same n: the new forecast, start and time reach the compiled solve as data, so
+   nothing recompiles;
 5. stop at T (or at ``max_steps``); the :class:`~uah_jax.mission.Mission` record holds
    every plan, warning, cost breakdown, the flown track, the true threat tracks and the
    **true exposure** (:mod:`uah_jax.mission._exposure`).
@@ -34,8 +37,8 @@ warnings + replanning); ``"static-replan"``: static threats at the newest observ
 replanning whenever the rest of the plan enters one.
 
 The planner is a parameter: any ``planner(key, problem) -> PlanOutcome`` (see
-:func:`optim_planner`, the default, around :func:`uah_jax.optim.solve`, and
-:func:`recommended_planner` around :func:`uah_jax.plan_path`).
+:func:`recommended_planner`, the default, around :func:`uah_jax.plan_path`, and
+:func:`optim_planner` around :func:`uah_jax.optim.solve`).
 """
 
 from __future__ import annotations
@@ -62,8 +65,8 @@ from uah_jax.threats.motion import ThreatState, initial_states
 from uah_jax.threats.polygons import PolygonField, polygon_field, stack_fields, zone_edges
 from uah_jax.threats.slots import threat_slots
 
-__all__ = ["fly", "STRATEGIES", "PlanOutcome", "optim_planner", "recommended_planner",
-           "default_forecast_options"]
+__all__ = ["fly", "STRATEGIES", "WARNINGS", "PlanOutcome", "optim_planner",
+           "recommended_planner", "default_forecast_options"]
 
 #: The strategies :func:`fly` compares (``docs/model.md``, replanning driver).
 STRATEGIES = ("static", "predict", "replan", "static-replan")
@@ -138,14 +141,27 @@ _assess = jax.jit(assess)
 
 
 @jax.jit
-def _rest_hits(field, x, y, t, valid):
-    """``([K + Z] bool, [K + Z] km)``: some point of the rest of the plan is within R_max
-    of threat (or no-fly zone) k, and the smallest ``d_b - R_max`` there."""
+def _field_margins(field, x, y, t):
+    """``[K + Z, P]`` km: ``d_b - R_max`` of every slot of a threat field at the points
+    (+inf for inactive slots)."""
     d2, _ = field.sample(x, y, t)
-    r2 = field.radius[:, None] ** 2
-    hits = jnp.any((d2 <= r2) & field.active[:, None] & valid[None, :], axis=1)
-    margin = jnp.where(valid[None, :], jnp.sqrt(d2) - field.radius[:, None], jnp.inf)
-    return hits, jnp.where(field.active, jnp.min(margin, axis=1), jnp.inf)
+    margin = jnp.sqrt(d2) - field.radius[:, None]
+    return jnp.where(field.active[:, None], margin, jnp.inf)
+
+
+@jax.jit
+def _forecast_margins(fc, zone_f, x, y, t):
+    """``[K + Z, P]`` km: ``d_b - R_max`` against a forecast's zones (exact point-to-zone
+    distances, :meth:`~uah_jax.threats.Forecast.distance_at`; no distance table) and the
+    scenario's polygon zones (``zone_f``, or ``None``)."""
+    m = fc.distance_at(x, y, t) - fc.radius[:, None]
+    if zone_f is not None:
+        m = jnp.concatenate([m, _field_margins(zone_f, x, y, t)], axis=0)
+    return m
+
+
+#: The collision-warning criteria of :func:`fly` (``docs/model.md`` §7).
+WARNINGS = ("new", "any")
 
 
 class _Path(NamedTuple):
@@ -202,9 +218,9 @@ def _check_int(name, v, lo):
 def fly(key, scenario: Scenario, *, strategy: str = "replan", world_key=None,
         planner: Callable | None = None, n_waypoints: int = 16, segment_samples: int = 4,
         control_slices: int = 1, predict_every: int = 1, obs_sigma_km: float = 0.5,
-        lookahead_h: float | None = None, max_steps: int | None = None,
-        max_replans: int | None = None, forecast_options: dict | None = None,
-        progress: Callable | None = None) -> Mission:
+        lookahead_h: float | None = None, warn: str = "new", warn_tol_km: float | None = None,
+        max_steps: int | None = None, max_replans: int | None = None,
+        forecast_options: dict | None = None, progress: Callable | None = None) -> Mission:
     """Flies one mission (see the module docstring for the loop).
 
     Args:
@@ -214,7 +230,7 @@ def fly(key, scenario: Scenario, *, strategy: str = "replan", world_key=None,
         world_key: typed key of the true world (threat motion and observation noise);
             default ``fold_in(key, 0x5EED)``. Give the same one to compare strategies.
         planner: ``planner(key, problem) -> PlanOutcome``; default
-            ``optim_planner("cts-abc-anchored", colony_size=30, max_iter=100)``.
+            :func:`recommended_planner` (``uah_jax.plan_path``, 20 000 evaluations).
         n_waypoints: n of every plan (fixed: the pre-plan and replans share one program).
         segment_samples: cost samples inside each segment.
         control_slices: forecast slices per control step (1: 2 simulated minutes).
@@ -223,6 +239,14 @@ def fly(key, scenario: Scenario, *, strategy: str = "replan", world_key=None,
         obs_sigma_km: position noise of the observations, km (>= 0); the refreshed
             forecasts start their particles with the same noise.
         lookahead_h: warning look-ahead, h; ``None``: the whole rest of the plan.
+        warn: the collision-warning criterion (:data:`WARNINGS`, ``docs/model.md`` §7):
+            ``"new"`` (default) warns when a checked point of the rest of the plan is
+            within R_max of the newest field *and* at least ``warn_tol_km`` closer than
+            it was in the field the plan was made against (a new or deeper conflict);
+            ``"any"`` warns whenever a checked point is within R_max (then a plan that
+            could not clear a zone warns, and replans, at every check).
+        warn_tol_km: the "closer by" of ``warn="new"``, km (>= 0); default one terrain
+            cell (the forecast's resolution).
         max_steps: control-step limit; default 4 × the straight S→T flight time.
         max_replans: stop replanning after this many (``None``: no limit).
         forecast_options: options of :func:`uah_jax.forecast` (default
@@ -251,6 +275,12 @@ def fly(key, scenario: Scenario, *, strategy: str = "replan", world_key=None,
         raise ValueError(f"`obs_sigma_km` (={obs_sigma_km!r}) must be a finite number >= 0")
     if lookahead_h is not None and not (math.isfinite(lookahead_h) and lookahead_h > 0):
         raise ValueError(f"`lookahead_h` (={lookahead_h!r}) must be None or > 0")
+    if warn not in WARNINGS:
+        raise ValueError(f"`warn` (={warn!r}) must be one of {WARNINGS}")
+    tol = scenario.cell_km if warn_tol_km is None else warn_tol_km
+    if isinstance(tol, bool) or not (isinstance(tol, (int, float)) and math.isfinite(tol)
+                                     and tol >= 0):
+        raise ValueError(f"`warn_tol_km` (={warn_tol_km!r}) must be None or a number >= 0")
     if not scenario.threats:
         raise ValueError("`scenario` has no threats (nothing to fly against)")
     fopts = default_forecast_options() if forecast_options is None else dict(forecast_options)
@@ -258,8 +288,7 @@ def fly(key, scenario: Scenario, *, strategy: str = "replan", world_key=None,
         if bad in fopts:
             raise ValueError(f"`forecast_options` must not set {bad!r} (the driver does)")
     cfg, _ = _forecast._split_options(fopts)
-    planner = planner if planner is not None else optim_planner(
-        "cts-abc-anchored", colony_size=30, max_iter=100)
+    planner = planner if planner is not None else recommended_planner()
     world_key = jax.random.fold_in(key, 0x5EED) if world_key is None else world_key
     k_plan, k_fc = jax.random.split(key)
 
@@ -287,7 +316,8 @@ def fly(key, scenario: Scenario, *, strategy: str = "replan", world_key=None,
     min_dx = 2.0 * v * cdt  # no replanning within two control steps of T's plane
     options = dict(strategy=strategy, n_waypoints=n_waypoints, segment_samples=segment_samples,
                    control_slices=control_slices, predict_every=predict_every,
-                   obs_sigma_km=obs_sigma_km, lookahead_h=lookahead_h, max_steps=max_steps,
+                   obs_sigma_km=obs_sigma_km, lookahead_h=lookahead_h, warn=warn,
+                   warn_tol_km=float(tol), max_steps=max_steps,
                    max_replans=max_replans, forecast_options=fopts, horizon_h=horizon,
                    planner=getattr(planner, "algo", getattr(planner, "__name__", "custom")),
                    planner_options=getattr(planner, "options", {}))
@@ -295,31 +325,55 @@ def fly(key, scenario: Scenario, *, strategy: str = "replan", world_key=None,
                       status="interrupted", radius=radius,
                       kinds=[THREAT_KINDS[int(c)] for c in slots.kind]
                       + ["zone"] * len(scenario.zones))
-    tm = dict(forecast=0.0, solve=0.0, check=0.0, world=0.0, assess=0.0)
+    tm = dict(forecast=0.0, table=0.0, solve=0.0, check=0.0, world=0.0, assess=0.0)
     t_start = time.perf_counter()
 
     true = initial_states(scenario)
     obs = true
     threat_t, threat_xy, observed_xy = [0.0], [_xy(true)], [_xy(obs)]
     track_t, track = [0.0], [np.asarray(scenario.start, np.float64)]
-    state = dict(field=None, fc=None, xy=None)
+    # state: the newest observation's forecast zones (or static field); "plan": the one
+    # the current plan was made against (the baseline of warn="new").
+    state = dict(field=None, fc=None, xy=None, plan=None)
 
     def refresh(t, states, noise, idx):
         t1 = time.perf_counter()
         if predictive:
-            fc = _forecast.forecast(jax.random.fold_in(k_fc, idx), scenario, t0=t,
-                                    horizon_h=horizon, states=states, obs_sigma_km=noise,
-                                    **fopts)
-            state["fc"], state["field"] = fc, with_zones(fc.field())
+            # Zones only (cheap): the warning check needs no distance table; the table
+            # is added when a plan is made (`field_now`).
+            fc = _forecast.forecast_zones(jax.random.fold_in(k_fc, idx), scenario, t0=t,
+                                          horizon_h=horizon, states=states,
+                                          obs_sigma_km=noise, **fopts)
+            jax.block_until_ready(fc.zone_crop)
+            state["fc"], state["field"] = fc, None
         else:
             state["xy"] = _xy(states).astype(np.float32)
             state["fc"] = None
-            state["field"] = with_zones(_static(state["xy"], terrain, slots))
-        jax.block_until_ready(state["field"])
+            state["field"] = jax.block_until_ready(
+                with_zones(_static(state["xy"], terrain, slots)))
         tm["forecast"] += time.perf_counter() - t1
 
+    def field_now():
+        if state["field"] is None:
+            t1 = time.perf_counter()
+            fc = _forecast.add_table(state["fc"], scenario, distance_rows=cfg.distance_rows,
+                                     field_dtype=cfg.field_dtype, check=cfg.check)
+            state["fc"], state["field"] = fc, jax.block_until_ready(with_zones(fc.field()))
+            tm["table"] += time.perf_counter() - t1
+        return state["field"]
+
+    def margins(which, q, tq):
+        x, y = jnp.asarray(q[:, 0], jnp.float32), jnp.asarray(q[:, 1], jnp.float32)
+        tq = jnp.asarray(tq, jnp.float32)
+        fc, field = which
+        if fc is not None:  # zones only, so a forecast with or without its table is one program
+            m = _forecast_margins(fc._replace(table=None, exact=None), zone_f, x, y, tq)
+        else:
+            m = _field_margins(field, x, y, tq)
+        return np.asarray(jax.device_get(m), np.float64)
+
     def make_plan(index, start, t, warning, old_margin=None, old_path=None):
-        problem = make_problem(scenario, field=state["field"], n_waypoints=n_waypoints,
+        problem = make_problem(scenario, field=field_now(), n_waypoints=n_waypoints,
                                segment_samples=segment_samples, t0=t, start=start)
         t1 = time.perf_counter()
         out = planner(jax.random.fold_in(k_plan, index), problem)
@@ -364,6 +418,7 @@ def fly(key, scenario: Scenario, *, strategy: str = "replan", world_key=None,
                          field_kind="forecast" if predictive else "static",
                          zone_times=zt, zone_disc=zd)
         mission.plans.append(rec)
+        state["plan"] = (state["fc"], state["field"])
         return _path(wps)
 
     n_check = 8 * (n_waypoints + 1) + 1
@@ -412,10 +467,12 @@ def fly(key, scenario: Scenario, *, strategy: str = "replan", world_key=None,
                 q = path.at(s)
                 tq = t + (s - s_on) / v
                 valid = np.ones(n_check, bool) if lookahead_h is None else tq <= t + lookahead_h
-                hits, marg = jax.device_get(_rest_hits(
-                    state["field"], jnp.asarray(q[:, 0], jnp.float32),
-                    jnp.asarray(q[:, 1], jnp.float32), jnp.asarray(tq, jnp.float32),
-                    jnp.asarray(valid)))
+                m_new = margins((state["fc"], state["field"]), q, tq)
+                conflict = (m_new <= 0.0) & valid[None, :]
+                if warn == "new" and np.any(conflict):
+                    conflict &= m_new < margins(state["plan"], q, tq) - tol
+                hits = np.any(conflict, axis=1)
+                marg = np.min(np.where(valid[None, :], m_new, np.inf), axis=1)
                 tm["check"] += time.perf_counter() - t1
                 if np.any(hits) and target[0] - pos[0] > min_dx:
                     path = make_plan(len(mission.plans), pos, t, pos, np.asarray(marg), path)

@@ -104,7 +104,11 @@ def compare_strategies(key, scenario: Scenario, *, worlds: int = 20,
 
     Returns:
         ``{strategy: {"worlds", "mean_time_min", "mean_distance_km", "frac_exposed",
-        "path_length_km", "compute_s"}}``.
+        "path_length_km", "compute_s", "plan_success", "replans"}}``: ``plan_success``
+        is the fraction of the strategy's plans (pre-plans and replans) that ``assess``
+        calls a success against the field they were planned on; ``replans`` the mean
+        number of replans per mission; ``compute_s`` the mean planning compute per
+        mission (forecasts, tables, solves, checks).
     """
     n_all = max(worlds, fixed_worlds)
     wk = world_keys(seed, n_all)
@@ -123,7 +127,7 @@ def compare_strategies(key, scenario: Scenario, *, worlds: int = 20,
             cs = m.options["control_slices"]
             dt = m.options["forecast_options"].get("dt_h", 2.0 / 60.0)
             sm = m.options["forecast_options"].get("speed_model", "recover")
-            plan_s = m.timings["forecast"] + m.timings["solve"]
+            plan_s = _compute_s(m)
             e = evaluate_plans(wk[:fixed_worlds], scenario, [m.plans[0].waypoints],
                                control_slices=cs, dt_h=dt, speed_model=sm)[0]
             res[strat] = dict(worlds=int(fixed_worlds),
@@ -131,15 +135,18 @@ def compare_strategies(key, scenario: Scenario, *, worlds: int = 20,
                               mean_distance_km=float(e["distance_km"].mean()),
                               frac_exposed=float(e["any"].mean()),
                               path_length_km=float(e["length_km"]), compute_s=plan_s,
+                              plan_success=float(m.plans[0].success), replans=0.0,
                               eval_s=time.perf_counter() - t0)
         else:
-            tt, dd, ln, cs_ = [], [], [], []
+            tt, dd, ln, cs_, ok, nr = [], [], [], [], [], []
             for i in range(worlds):
                 m = fly_in(strat, i)
                 tt.append(m.exposure["time_h"])
                 dd.append(m.exposure["distance_km"])
                 ln.append(m.path_length_km)
-                cs_.append(m.timings["forecast"] + m.timings["solve"] + m.timings["check"])
+                cs_.append(_compute_s(m))
+                ok.extend(p.success for p in m.plans)
+                nr.append(m.n_replans)
                 if progress is not None:
                     progress(strat, i + 1, worlds)
             tt = np.asarray(tt)
@@ -147,5 +154,11 @@ def compare_strategies(key, scenario: Scenario, *, worlds: int = 20,
                               mean_distance_km=float(np.mean(dd)),
                               frac_exposed=float((tt > 0).mean()),
                               path_length_km=float(np.mean(ln)),
-                              compute_s=float(np.mean(cs_)))
+                              compute_s=float(np.mean(cs_)),
+                              plan_success=float(np.mean(ok)), replans=float(np.mean(nr)))
     return res
+
+
+def _compute_s(m) -> float:
+    """A mission's planning compute: forecasts, distance tables, solves, warning checks."""
+    return float(sum(m.timings.get(k, 0.0) for k in ("forecast", "table", "solve", "check")))
