@@ -1,7 +1,7 @@
 """Benchmark of whole missions (the predict–plan–warn–replan driver) on Map 1 and Map 2.
 
     python benchmarks/bench_mission.py                      # full run
-    python benchmarks/bench_mission.py --worlds 20          # >= 20 worlds per strategy
+    python benchmarks/bench_mission.py --worlds 40          # more worlds per strategy
     python benchmarks/bench_mission.py --quick              # a smoke run
 
 Per map:
@@ -32,6 +32,7 @@ import jax
 import numpy as np
 
 import uah_jax
+from uah_jax.cli.plan import format_comparison
 from uah_jax.mission import compare_strategies, fly, world_keys
 
 RESULTS = os.path.join(os.path.dirname(__file__), "results", "bench_mission.json")
@@ -49,8 +50,9 @@ def one_mission(sc, seed):
     tm = m.timings
     solves = [p.solve_s for p in m.plans[1:]]
     return dict(compile_s=compile_s, wall_s=wall, forecast_s=tm["forecast"],
-                solve_s=tm["solve"], check_s=tm["check"],
-                other_s=wall - tm["forecast"] - tm["solve"] - tm["check"],
+                table_s=tm.get("table", 0.0), solve_s=tm["solve"], check_s=tm["check"],
+                other_s=wall - tm["forecast"] - tm.get("table", 0.0) - tm["solve"]
+                - tm["check"], plans_ok=float(np.mean([p.success for p in m.plans])),
                 steps=int(len(m.track_t) - 1), warnings=int(len(m.warning_points)),
                 replans=m.n_replans, status=m.status,
                 solve_per_replan_s=float(np.mean(solves)) if solves else 0.0,
@@ -62,11 +64,12 @@ def one_mission(sc, seed):
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--maps", nargs="+", default=["map1", "map2"])
-    ap.add_argument("--worlds", type=int, default=8,
-                    help="worlds per replanning strategy (default 8)")
+    ap.add_argument("--worlds", type=int, default=20,
+                    help="worlds per replanning strategy (default 20)")
     ap.add_argument("--fixed-worlds", type=int, default=1000)
-    ap.add_argument("--predict-every", type=int, default=5,
-                    help="forecast refresh (control steps) in the strategy comparison")
+    ap.add_argument("--predict-every", type=int, default=1,
+                    help="forecast refresh (control steps) in the strategy comparison "
+                         "(default 1, the driver's)")
     ap.add_argument("--skip-mission", action="store_true")
     ap.add_argument("--quick", action="store_true")
     a = ap.parse_args(argv)
@@ -83,9 +86,12 @@ def main(argv=None):
             print(f"== {name}: one 'replan' mission (defaults) ==")
             print(mm["table"])
             print(f"compile {mm['compile_s']:.1f} s; mission {mm['wall_s']:.1f} s after "
-                  f"compilation (forecasts {mm['forecast_s']:.1f}, solves {mm['solve_s']:.1f}, "
-                  f"checks {mm['check_s']:.1f}, other {mm['other_s']:.1f}); {mm['steps']} steps, "
-                  f"{mm['replans']} replans, {mm['solve_per_replan_s']:.2f} s per replan solve")
+                  f"compilation (forecast zones {mm['forecast_s']:.1f}, distance tables "
+                  f"{mm['table_s']:.1f}, solves {mm['solve_s']:.1f}, checks "
+                  f"{mm['check_s']:.1f}, other {mm['other_s']:.1f}); {mm['steps']} steps, "
+                  f"{mm['replans']} replans, {mm['solve_per_replan_s']:.2f} s per replan "
+                  f"solve, plans ok {mm['plans_ok']:.0%}, true exposure "
+                  f"{mm['exposure_min']:.2f} min")
             sys.stdout.flush()
         t = time.perf_counter()
         cmp = compare_strategies(
@@ -98,12 +104,7 @@ def main(argv=None):
         r["strategies_wall_s"] = time.perf_counter() - t
         print(f"== {name}: strategies (replanning over {a.worlds} worlds, predict_every="
               f"{a.predict_every}; fixed plans over {a.fixed_worlds}) ==")
-        print(f"{'strategy':<15}{'worlds':>7}{'exposure min':>14}{'frac exposed':>14}"
-              f"{'length km':>11}{'compute s':>11}")
-        for s, v in cmp.items():
-            print(f"{s:<15}{v['worlds']:>7d}{v['mean_time_min']:>14.2f}"
-                  f"{v['frac_exposed']:>14.2f}{v['path_length_km']:>11.1f}"
-                  f"{v['compute_s']:>11.2f}")
+        print(format_comparison(cmp))
         sys.stdout.flush()
         res["maps"][name] = r
         os.makedirs(os.path.dirname(RESULTS), exist_ok=True)
