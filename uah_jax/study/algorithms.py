@@ -132,15 +132,36 @@ def on_grid(counts: np.ndarray, values: np.ndarray, grid: np.ndarray) -> np.ndar
     return out
 
 
-def _timed_twice(fn: Callable) -> tuple[Any, float, float]:
-    """Runs ``fn`` twice (compile, then measure): ``(result, seconds, compile_seconds)``."""
-    t0 = time.perf_counter()
-    jax.block_until_ready(fn())
-    first = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    out = jax.block_until_ready(fn())
-    sec = time.perf_counter() - t0
-    return out, sec, max(first - sec, 0.0)
+#: JAX's compilation events (tracing, lowering, XLA compile), subtracted from a cell's
+#: single run by :func:`_timed`.
+_COMPILE_EVENTS = ("/jax/core/compile/jaxpr_trace_duration",
+                   "/jax/core/compile/jaxpr_to_mlir_module_duration",
+                   "/jax/core/compile/backend_compile_duration")
+
+
+def _timed(fn: Callable) -> tuple[Any, float, float]:
+    """Runs ``fn`` once: ``(result, seconds, compile_seconds)``, where ``compile_seconds``
+    is the time JAX reports spending on tracing, lowering and compiling during the call
+    (``jax.monitoring`` duration events) and ``seconds`` the rest of the wall time.
+
+    One run instead of a compiling run plus a timed one halves a study's time; a cell
+    whose program is already compiled reports ``compile_seconds`` ~0.
+    """
+    spent = [0.0]
+
+    def listen(event, duration, **_):
+        if event in _COMPILE_EVENTS:
+            spent[0] += duration
+
+    jax.monitoring.register_event_duration_secs_listener(listen)
+    try:
+        t0 = time.perf_counter()
+        out = jax.block_until_ready(fn())
+        wall = time.perf_counter() - t0
+    finally:
+        jax.monitoring.unregister_event_duration_listener(listen)
+    comp = min(spent[0], wall)
+    return out, wall - comp, comp
 
 
 def run_algorithm(name: str, problem, keys, evals: int, *, devices=None,
@@ -181,7 +202,7 @@ def _run_registry(name, problem, keys, evals, devices, chunk_size) -> Batch:
     fn = functools.partial(optim.solve_many, name, keys, problem.objective, problem.lower,
                            problem.upper, data=problem.data, devices=devices,
                            chunk_size=chunk_size, **cfg)
-    r, sec, comp = _timed_twice(fn)
+    r, sec, comp = _timed(fn)
     counts = np.asarray(r.info.n_evals)
     steps = r.history.shape[1] - counts.shape[1]
     if steps:  # refinement: one exact evaluation per step after the colony
@@ -201,7 +222,7 @@ def _run_planner(problem, keys, evals) -> Batch:
     from uah_jax.optim import converged_at
 
     fn = functools.partial(uah_jax.plan_paths, keys, problem.problem, max_evals=int(evals))
-    r, sec, comp = _timed_twice(fn)
+    r, sec, comp = _timed(fn)
     hist = np.asarray(r.history, np.float64)
     n_evals = np.asarray(r.n_evals)
     counts = np.linspace(1.0 / hist.shape[1], 1.0, hist.shape[1])[None, :] * n_evals[:, None]
@@ -303,7 +324,7 @@ def _run_evosax(name, problem, keys, evals) -> Batch:
     fn = functools.partial(_evosax_batch, keys, problem.lower, problem.upper, problem.data,
                            name=name, objective=problem.objective, gens=gens)
     with jax.numpy_rank_promotion("allow"):  # evosax broadcasts [D] against [SN, D]
-        (f, x, hist, n0), sec, comp = _timed_twice(fn)
+        (f, x, hist, n0), sec, comp = _timed(fn)
     n0 = np.asarray(n0)
     counts = n0[:, None] + SN * np.arange(1, gens + 1)[None, :]
     grid = eval_grid(evals)
