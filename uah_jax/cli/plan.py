@@ -21,6 +21,7 @@ import json
 import os
 import sys
 import time
+import warnings
 
 import jax
 import numpy as np
@@ -123,9 +124,13 @@ def run(args) -> int:
     key = jax.random.key(args.seed)
     wk = world_keys(args.seed, max(args.worlds, 1))[0]
     t0 = time.perf_counter()
-    mission = fly(key, scenario, strategy=args.strategy, planner=planner, world_key=wk,
-                  progress=_progress, **fly_options)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        mission = fly(key, scenario, strategy=args.strategy, planner=planner, world_key=wk,
+                      progress=_progress, **fly_options)
     sys.stderr.write("\n")
+    for msg in dict.fromkeys(str(w.message) for w in caught):  # once each, in order
+        sys.stderr.write(f"note: {msg}\n")
     try:
         mission.save(out)
     except OSError as e:

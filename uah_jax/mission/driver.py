@@ -43,6 +43,7 @@ The planner is a parameter: any ``planner(key, problem) -> PlanOutcome`` (see
 
 from __future__ import annotations
 
+import contextlib
 import math
 import time
 from collections.abc import Callable
@@ -53,6 +54,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from uah_jax import optim
+from uah_jax._clock import CompileClock
 from uah_jax.cost import decode, make_problem, path_objective
 from uah_jax.mission import world as _world
 from uah_jax.mission._exposure import exposure as _exposure
@@ -325,7 +327,18 @@ def fly(key, scenario: Scenario, *, strategy: str = "replan", world_key=None,
                       status="interrupted", radius=radius,
                       kinds=[THREAT_KINDS[int(c)] for c in slots.kind]
                       + ["zone"] * len(scenario.zones))
-    tm = dict(forecast=0.0, table=0.0, solve=0.0, check=0.0, world=0.0, assess=0.0)
+    # Timers of the run, without JAX's compilation (counted apart in "compile").
+    tm = dict(forecast=0.0, table=0.0, solve=0.0, check=0.0, world=0.0, assess=0.0,
+              compile=0.0)
+    clock = CompileClock()
+
+    @contextlib.contextmanager
+    def timer(name):
+        with clock.section() as sec:
+            yield sec
+        tm[name] += sec.run_s
+        tm["compile"] += sec.compile_s
+
     t_start = time.perf_counter()
 
     true = initial_states(scenario)
@@ -337,29 +350,29 @@ def fly(key, scenario: Scenario, *, strategy: str = "replan", world_key=None,
     state = dict(field=None, fc=None, xy=None, plan=None)
 
     def refresh(t, states, noise, idx):
-        t1 = time.perf_counter()
-        if predictive:
-            # Zones only (cheap): the warning check needs no distance table; the table
-            # is added when a plan is made (`field_now`).
-            fc = _forecast.forecast_zones(jax.random.fold_in(k_fc, idx), scenario, t0=t,
-                                          horizon_h=horizon, states=states,
-                                          obs_sigma_km=noise, **fopts)
-            jax.block_until_ready(fc.zone_crop)
-            state["fc"], state["field"] = fc, None
-        else:
-            state["xy"] = _xy(states).astype(np.float32)
-            state["fc"] = None
-            state["field"] = jax.block_until_ready(
-                with_zones(_static(state["xy"], terrain, slots)))
-        tm["forecast"] += time.perf_counter() - t1
+        with timer("forecast"):
+            if predictive:
+                # Zones only (cheap): the warning check needs no distance table; the
+                # table is added when a plan is made (`field_now`).
+                fc = _forecast.forecast_zones(jax.random.fold_in(k_fc, idx), scenario,
+                                              t0=t, horizon_h=horizon, states=states,
+                                              obs_sigma_km=noise, **fopts)
+                jax.block_until_ready(fc.zone_crop)
+                state["fc"], state["field"] = fc, None
+            else:
+                state["xy"] = _xy(states).astype(np.float32)
+                state["fc"] = None
+                state["field"] = jax.block_until_ready(
+                    with_zones(_static(state["xy"], terrain, slots)))
 
     def field_now():
         if state["field"] is None:
-            t1 = time.perf_counter()
-            fc = _forecast.add_table(state["fc"], scenario, distance_rows=cfg.distance_rows,
-                                     field_dtype=cfg.field_dtype, check=cfg.check)
-            state["fc"], state["field"] = fc, jax.block_until_ready(with_zones(fc.field()))
-            tm["table"] += time.perf_counter() - t1
+            with timer("table"):
+                fc = _forecast.add_table(state["fc"], scenario,
+                                         distance_rows=cfg.distance_rows,
+                                         field_dtype=cfg.field_dtype, check=cfg.check)
+                state["fc"] = fc
+                state["field"] = jax.block_until_ready(with_zones(fc.field()))
         return state["field"]
 
     def margins(which, q, tq):
@@ -375,11 +388,10 @@ def fly(key, scenario: Scenario, *, strategy: str = "replan", world_key=None,
     def make_plan(index, start, t, warning, old_margin=None, old_path=None):
         problem = make_problem(scenario, field=field_now(), n_waypoints=n_waypoints,
                                segment_samples=segment_samples, t0=t, start=start)
-        t1 = time.perf_counter()
-        out = planner(jax.random.fold_in(k_plan, index), problem)
-        E = np.asarray(jax.block_until_ready(out.E))
-        solve_s = time.perf_counter() - t1
-        tm["solve"] += solve_s
+        with timer("solve") as sec:
+            out = planner(jax.random.fold_in(k_plan, index), problem)
+            E = np.asarray(jax.block_until_ready(out.E))
+        solve_s = sec.run_s  # the optimisation time, without compilation
         t1 = time.perf_counter()
         a = jax.device_get(_assess(problem, jnp.asarray(E)))
         kept, old_cost, old_intr = False, float("nan"), np.zeros(n_slots, np.int32)
@@ -423,6 +435,7 @@ def fly(key, scenario: Scenario, *, strategy: str = "replan", world_key=None,
 
     n_check = 8 * (n_waypoints + 1) + 1
     status = "step-limit"
+    clock.__enter__()
     try:
         refresh(0.0, obs, 0.0, 0)
         path = make_plan(0, np.asarray(scenario.start, np.float64), 0.0, None)
@@ -432,12 +445,11 @@ def fly(key, scenario: Scenario, *, strategy: str = "replan", world_key=None,
             adv = v * cdt
             arrive = adv >= remaining
             prev = true
-            t1 = time.perf_counter()
-            for _ in range(control_slices):
-                true = _world.world_step(world_key, m, true, wparams, terrain,
-                                         jnp.asarray(m, jnp.float32) * wparams.dt[0])
-                m += 1
-            tm["world"] += time.perf_counter() - t1
+            with timer("world"):
+                for _ in range(control_slices):
+                    true = _world.world_step(world_key, m, true, wparams, terrain,
+                                             jnp.asarray(m, jnp.float32) * wparams.dt[0])
+                    m += 1
             if arrive:
                 frac = remaining / adv if adv > 0 else 1.0
                 t_arr = t + remaining / v
@@ -462,18 +474,18 @@ def fly(key, scenario: Scenario, *, strategy: str = "replan", world_key=None,
             if replanning and (max_replans is None or mission.n_replans < max_replans):
                 if step % predict_every == 0:
                     refresh(t, obs, obs_sigma_km, step)
-                t1 = time.perf_counter()
-                s = s_on + (path.length - s_on) * np.linspace(0.0, 1.0, n_check)
-                q = path.at(s)
-                tq = t + (s - s_on) / v
-                valid = np.ones(n_check, bool) if lookahead_h is None else tq <= t + lookahead_h
-                m_new = margins((state["fc"], state["field"]), q, tq)
-                conflict = (m_new <= 0.0) & valid[None, :]
-                if warn == "new" and np.any(conflict):
-                    conflict &= m_new < margins(state["plan"], q, tq) - tol
-                hits = np.any(conflict, axis=1)
-                marg = np.min(np.where(valid[None, :], m_new, np.inf), axis=1)
-                tm["check"] += time.perf_counter() - t1
+                with timer("check"):
+                    s = s_on + (path.length - s_on) * np.linspace(0.0, 1.0, n_check)
+                    q = path.at(s)
+                    tq = t + (s - s_on) / v
+                    valid = (np.ones(n_check, bool) if lookahead_h is None
+                             else tq <= t + lookahead_h)
+                    m_new = margins((state["fc"], state["field"]), q, tq)
+                    conflict = (m_new <= 0.0) & valid[None, :]
+                    if warn == "new" and np.any(conflict):
+                        conflict &= m_new < margins(state["plan"], q, tq) - tol
+                    hits = np.any(conflict, axis=1)
+                    marg = np.min(np.where(valid[None, :], m_new, np.inf), axis=1)
                 if np.any(hits) and target[0] - pos[0] > min_dx:
                     path = make_plan(len(mission.plans), pos, t, pos, np.asarray(marg), path)
                     s_on = 0.0
@@ -481,6 +493,8 @@ def fly(key, scenario: Scenario, *, strategy: str = "replan", world_key=None,
                 progress(step, t, mission.n_replans)
     except KeyboardInterrupt:
         status = "interrupted"
+    finally:
+        clock.__exit__(None, None, None)
     mission.status = status
     mission.track_t = np.asarray(track_t, np.float64)
     mission.track_xyz = np.asarray(track, np.float64).reshape((-1, 3))

@@ -60,7 +60,8 @@ class PlanRecord:
         intrusions: ``[K + Z]`` evaluation points with ``d_b <= R_max`` per slot.
         iterations: iterations to converge (Tables 5–6).
         n_evals: objective evaluations.
-        solve_s: wall time of the solve, s (the first one includes compilation).
+        solve_s: wall time of the solve, s, without JAX's compilation (the first solve's
+            compilation is in the mission's ``timings['compile']``).
         history: ``[T]`` best-so-far cost per iteration (the convergence curve).
         warning_point: ``[3]`` the collision warning point that triggered this plan
             (``None`` for the pre-plan).
@@ -131,7 +132,9 @@ class Mission:
         exposure: true exposure (``time_h``, ``distance_km``, and ``[K + Z]``
             ``time_per_threat_h``, ``closest_km``, ``margin_km``), computed on the track
             flown so far; a zone counts as it stands (static, so true).
-        timings: wall times, s: ``total``, ``forecast``, ``solve``, ``check``, ``world``.
+        timings: wall times, s: ``total``; ``forecast`` (zones), ``table`` (distance
+            tables), ``solve``, ``check``, ``world``, ``assess`` without compilation, and
+            ``compile`` (JAX's tracing and compiling during the flight).
         record_id: random id shared by the two files of one save.
     """
 

@@ -132,36 +132,19 @@ def on_grid(counts: np.ndarray, values: np.ndarray, grid: np.ndarray) -> np.ndar
     return out
 
 
-#: JAX's compilation events (tracing, lowering, XLA compile), subtracted from a cell's
-#: single run by :func:`_timed`.
-_COMPILE_EVENTS = ("/jax/core/compile/jaxpr_trace_duration",
-                   "/jax/core/compile/jaxpr_to_mlir_module_duration",
-                   "/jax/core/compile/backend_compile_duration")
-
-
 def _timed(fn: Callable) -> tuple[Any, float, float]:
     """Runs ``fn`` once: ``(result, seconds, compile_seconds)``, where ``compile_seconds``
     is the time JAX reports spending on tracing, lowering and compiling during the call
-    (``jax.monitoring`` duration events) and ``seconds`` the rest of the wall time.
+    (:class:`uah_jax._clock.CompileClock`) and ``seconds`` the rest of the wall time.
 
     One run instead of a compiling run plus a timed one halves a study's time; a cell
     whose program is already compiled reports ``compile_seconds`` ~0.
     """
-    spent = [0.0]
+    from uah_jax._clock import CompileClock
 
-    def listen(event, duration, **_):
-        if event in _COMPILE_EVENTS:
-            spent[0] += duration
-
-    jax.monitoring.register_event_duration_secs_listener(listen)
-    try:
-        t0 = time.perf_counter()
+    with CompileClock() as clock, clock.section() as t:
         out = jax.block_until_ready(fn())
-        wall = time.perf_counter() - t0
-    finally:
-        jax.monitoring.unregister_event_duration_listener(listen)
-    comp = min(spent[0], wall)
-    return out, wall - comp, comp
+    return out, t.run_s, t.compile_s
 
 
 def run_algorithm(name: str, problem, keys, evals: int, *, devices=None,
