@@ -75,7 +75,9 @@ def test_plan_bad_input_one_line_exit_2(tmp_path, case, match):
 
 
 def test_ctrl_c_mid_flight_leaves_a_loadable_record(tmp_path):
-    sc = _scenario(tmp_path / "s.json", size_x=200.0, cell=2.0)  # ~30 control steps
+    # ~150 control steps, so the flight is still on when the signal arrives, however
+    # fast the steps are (the forecast refreshes are cheap)
+    sc = _scenario(tmp_path / "s.json", size_x=1000.0, cell=5.0)
     out = tmp_path / "out"
     p = subprocess.Popen([sys.executable, "-m", "uah_jax.cli", "plan", sc, "--out", str(out),
                           *FAST], stdout=subprocess.PIPE, stderr=subprocess.PIPE)
@@ -91,7 +93,7 @@ def test_ctrl_c_mid_flight_leaves_a_loadable_record(tmp_path):
     assert p.returncode == 130, (out_s, err_s)
     m = Mission.load(out)
     assert m.status == "interrupted"
-    assert 3 <= len(m.track_t) and m.track_t[-1] < 196.0 / 200.0
+    assert 3 <= len(m.track_t) and m.track_t[-1] < 996.0 / 200.0
     assert len(m.plans) >= 1
 
 
