@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import json
 import os
+import signal
 import sys
 import time
 import warnings
@@ -124,10 +125,29 @@ def run(args) -> int:
     key = jax.random.key(args.seed)
     wk = world_keys(args.seed, max(args.worlds, 1))[0]
     t0 = time.perf_counter()
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always")
-        mission = fly(key, scenario, strategy=args.strategy, planner=planner, world_key=wk,
-                      progress=_progress, **fly_options)
+    # Ctrl-C: Python drops a KeyboardInterrupt raised while a finaliser runs (JAX frees
+    # arrays all the time), so the handler also sets a flag that the progress callback
+    # turns into a KeyboardInterrupt inside the flight loop (the driver then ends the
+    # mission with status "interrupted").
+    stop = []
+
+    def on_sigint(signum, frame):
+        stop.append(signum)
+        raise KeyboardInterrupt
+
+    def progress(step, t_h, n_replans):
+        _progress(step, t_h, n_replans)
+        if stop:
+            raise KeyboardInterrupt
+
+    previous = signal.signal(signal.SIGINT, on_sigint)
+    try:
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            mission = fly(key, scenario, strategy=args.strategy, planner=planner,
+                          world_key=wk, progress=progress, **fly_options)
+    finally:
+        signal.signal(signal.SIGINT, previous)
     sys.stderr.write("\n")
     for msg in dict.fromkeys(str(w.message) for w in caught):  # once each, in order
         sys.stderr.write(f"note: {msg}\n")
