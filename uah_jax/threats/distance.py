@@ -294,7 +294,9 @@ def zone_distance_keys(zones, origin, shape: tuple[int, int], cell_km, heights, 
     # Materialise the small operands first: otherwise XLA fuses their transposes and
     # gathers into the big loop below and recomputes them for every output element.
     # (Flattening to 2-D pins the row-major layout: otherwise XLA folds the transposes
-    # into column-major layouts and the loop below reads them with a stride.)
+    # into column-major layouts and the loop below reads them with a stride.) Note: the
+    # CPU compiler drops optimization barriers (none is left in the optimised HLO); the
+    # 2-D operands still come out as separate fusions, which is what matters here.
     ga2, gb2 = lax.optimization_barrier((ga.reshape((wr, w * n)), gb.reshape((wr, h * n))))
     # One fused chain of integer mins; the nearest node's height rides in the low bits.
     key = None
