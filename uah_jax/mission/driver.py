@@ -347,25 +347,35 @@ def fly(key, scenario: Scenario, *, strategy: str = "replan", world_key=None,
     track_t, track = [0.0], [np.asarray(scenario.start, np.float64)]
     # state: the newest observation's forecast zones (or static field); "plan": the one
     # the current plan was made against (the baseline of warn="new").
-    state = dict(field=None, fc=None, xy=None, plan=None)
+    state = dict(field=None, fc=None, xy=None, plan=None, partial=None)
 
-    def refresh(t, states, noise, idx):
+    def refresh(t, states, noise, idx, live_h=None):
         with timer("forecast"):
             if predictive:
                 # Zones only (cheap): the warning check needs no distance table; the
-                # table is added when a plan is made (`field_now`).
+                # table is added when a plan is made (`field_now`). A check-only refresh
+                # computes the slices up to just past the plan's arrival (`live_h`); the
+                # same key gives the same zones on them as the full forecast a replan
+                # then makes (`full_now`).
                 fc = _forecast.forecast_zones(jax.random.fold_in(k_fc, idx), scenario,
                                               t0=t, horizon_h=horizon, states=states,
-                                              obs_sigma_km=noise, **fopts)
+                                              obs_sigma_km=noise, live_h=live_h, **fopts)
                 jax.block_until_ready(fc.zone_crop)
                 state["fc"], state["field"] = fc, None
+                state["partial"] = None if live_h is None else (t, states, noise, idx)
             else:
                 state["xy"] = _xy(states).astype(np.float32)
                 state["fc"] = None
                 state["field"] = jax.block_until_ready(
                     with_zones(_static(state["xy"], terrain, slots)))
 
+    def full_now():
+        """The newest forecast over the whole horizon (a replan needs it all)."""
+        if state.get("partial") is not None:
+            refresh(*state["partial"])
+
     def field_now():
+        full_now()
         if state["field"] is None:
             with timer("table"):
                 fc = _forecast.add_table(state["fc"], scenario,
@@ -473,7 +483,12 @@ def fly(key, scenario: Scenario, *, strategy: str = "replan", world_key=None,
             observed_xy.append(_xy(obs))
             if replanning and (max_replans is None or mission.n_replans < max_replans):
                 if step % predict_every == 0:
-                    refresh(t, obs, obs_sigma_km, step)
+                    # The check reads the forecast up to the plan's arrival (or the
+                    # look-ahead) until the next refresh; a slice of margin each side.
+                    need = (path.length - s_on) / v
+                    if lookahead_h is not None:
+                        need = min(need, lookahead_h + (predict_every - 1) * cdt)
+                    refresh(t, obs, obs_sigma_km, step, live_h=need + 2 * dt)
                 with timer("check"):
                     s = s_on + (path.length - s_on) * np.linspace(0.0, 1.0, n_check)
                     q = path.at(s)
@@ -531,6 +546,9 @@ def _mission_zones(mission: Mission):
                         jnp.ones(len(zones), bool))
 
 
+_exposure_jit = jax.jit(_exposure, static_argnames=("substeps",))
+
+
 def exposure_of(mission: Mission) -> dict:
     """The true exposure of a mission's flown track (host dict of floats and lists): to
     the true threats and to the scenario's no-fly zones (arrays ``[K + Z]``)."""
@@ -539,9 +557,17 @@ def exposure_of(mission: Mission) -> dict:
         n = len(mission.radius)
         return dict(time_h=0.0, distance_km=0.0, time_per_threat_h=np.zeros(n),
                     closest_km=np.full(n, np.inf), margin_km=np.full(n, np.inf))
-    e = _exposure(mission.track_t, mission.track_xyz, mission.threat_xy,
-                  np.asarray(mission.radius)[:k], np.ones(k, bool),
-                  zones=_mission_zones(mission))
+    # Padded to a multiple of 64 points by repeating the last one (zero-length,
+    # zero-time segments add nothing): one compiled program for missions of any length.
+    n = len(mission.track_t)
+    pad = (-n) % 64
+    edge = lambda a, axis: np.concatenate(  # noqa: E731
+        [a, np.repeat(np.take(a, [-1], axis=axis), pad, axis=axis)], axis=axis)
+    e = _exposure_jit(edge(np.asarray(mission.track_t, np.float64), 0),
+                      edge(np.asarray(mission.track_xyz, np.float64), 0),
+                      edge(np.asarray(mission.threat_xy, np.float64), 1),
+                      np.asarray(mission.radius)[:k], np.ones(k, bool),
+                      zones=_mission_zones(mission))
     e = jax.device_get(e)
     return dict(time_h=float(e.time_h), distance_km=float(e.distance_km),
                 time_per_threat_h=np.asarray(e.time_per_threat_h, np.float64),

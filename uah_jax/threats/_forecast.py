@@ -383,11 +383,15 @@ def default_horizon(scenario: Scenario) -> float:
 # ---------------------------------------------------------------------------------------
 
 def simulate(key, init: ThreatState, params: StepParams, terrain: Terrain, t0, n_slices: int,
-             particles: int, obs_sigma=0.0, active=None) -> ThreatState:
+             particles: int, obs_sigma=0.0, active=None, n_live=None) -> ThreatState:
     """Particle states ``[K, S, P]`` (slice 0 = ``init``); ``init``/``params`` are ``[K]``.
 
     With ``obs_sigma > 0`` (km) each particle of an ``active`` threat starts at the given
     position plus an independent normal offset (observation noise), clipped to the map.
+    With ``n_live`` (an int, may be traced) only slices ``0 .. n_live - 1`` are simulated;
+    later slices repeat the last live state (the skipped steps cost ~nothing). Every
+    step's uniforms are drawn for all ``S - 1`` steps regardless, so the live slices are
+    bit-identical to the full simulation's.
     """
     k = init.x.shape[0]
     u = jax.random.uniform(key, (n_slices - 1, k, particles), jnp.float32)
@@ -404,14 +408,32 @@ def simulate(key, init: ThreatState, params: StepParams, terrain: Terrain, t0, n
     one = jax.vmap(jax.vmap(_motion.step_with_uniform, in_axes=(0, 0, None, None, None)),
                    in_axes=(0, 0, 0, None, None))
 
-    def body(state, xs):
-        u_s, s = xs
+    def advance(state, u_s, s):
         t = t0 + s.astype(jnp.float32) * params.dt[0]
-        new, _ = one(u_s, state, params, terrain, t)
-        return new, new
+        return one(u_s, state, params, terrain, t)[0]
 
-    steps = jnp.arange(n_slices - 1, dtype=jnp.int32)
-    _, traj = lax.scan(body, state0, (u, steps))  # [S-1, K, P]
+    if n_live is None:
+        def body(state, xs):
+            new = advance(state, *xs)
+            return new, new
+
+        steps = jnp.arange(n_slices - 1, dtype=jnp.int32)
+        _, traj = lax.scan(body, state0, (u, steps))  # [S-1, K, P]
+    else:
+        # A loop over the live steps only (traced trip count), writing into the
+        # trajectory; the dead slices then repeat the last live state.
+        def live_body(s, carry):
+            state, traj = carry
+            new = advance(state, u[s], s)
+            traj = jax.tree.map(lambda buf, a: lax.dynamic_update_index_in_dim(buf, a, s, 0),
+                                traj, new)
+            return new, traj
+
+        empty = jax.tree.map(lambda a: jnp.zeros((n_slices - 1,) + a.shape, a.dtype), state0)
+        n_steps = jnp.clip(jnp.asarray(n_live, jnp.int32) - 1, 0, n_slices - 1)
+        last, traj = lax.fori_loop(0, n_steps, live_body, (state0, empty))
+        dead = (jnp.arange(n_slices - 1) >= n_steps)[:, None, None]
+        traj = jax.tree.map(lambda a, b: jnp.where(dead, b[None], a), traj, last)
     traj = jax.tree.map(lambda a0, a: jnp.concatenate([a0[None], a], axis=0), state0, traj)
     return jax.tree.map(lambda a: jnp.swapaxes(a, 0, 1), traj)  # [K, S, P]
 
@@ -454,22 +476,64 @@ def occupancy_crops(row, col, origin, active, crop: int):
 
 
 def _zone_stage(key, init, params, terrain, kernel, coverage, obs_sigma, t0, radius, kind,
-                active, *, cfg: ForecastConfig, n_slices: int) -> Forecast:
-    """Stages 1–4 (simulate → zones); ``table`` and ``exact`` are ``None``."""
+                active, n_live, *, cfg: ForecastConfig, n_slices: int) -> Forecast:
+    """Stages 1–4 (simulate → zones) on slices ``0 .. n_live - 1`` (traced int32; the
+    rest empty); ``table`` and ``exact`` are ``None``."""
     h, w = terrain.heights.shape
     crop = int(min(cfg.crop_cells, h, w))
     reach = (kernel.shape[-1] - 1) // 2
     tracks = simulate(key, init, params, terrain, t0, n_slices, cfg.particles, obs_sigma,
-                      active)
+                      active, n_live)
     row, col, origin, fits = crop_origins(tracks, terrain, crop, reach)
-    occ = occupancy_crops(row, col, origin, active, crop)  # [K, S, C, C]
-    prob = diffuse(occ, kernel, normalize=cfg.normalize_kernel)
-    # 32 crops at a time stay in cache over the 31 bisection passes (2-3x faster than
-    # all K x S at once on Map 2); the thresholds are exact either way.
-    zones, tau = no_fly_zones(prob, coverage, batch_size=min(32, prob.shape[0] * prob.shape[1]))
+    occ, prob, zones, tau = _live_zones(row, col, origin, active, kernel, coverage, n_live,
+                                        crop=crop, normalize=cfg.normalize_kernel)
     times = t0 + jnp.arange(n_slices, dtype=jnp.float32) * params.dt[0]
     return Forecast(times, origin, occ, prob, zones, tau, fits, None, None, tracks, radius,
                     kind, active, terrain.x_min, terrain.y_min, terrain.cell_km)
+
+
+def _live_zones(row, col, origin, active, kernel, coverage, n_live, *, crop: int,
+                normalize: bool):
+    """Stages 2–4 (occupancy → diffusion → zones) in chunks of ``q`` slices (``K q <=
+    32`` crops: they stay in cache over the 31 bisection passes, 2–3x faster than all
+    ``K S`` at once on Map 2), in a loop over the chunks that hold live slices only
+    (slices ``< n_live``), written into the ``[K, S, C, C]`` results: a short-horizon
+    refresh of the replanning driver pays only for the slices it reads. Dead slices
+    have zero occupancy and probability, empty zones and ``tau = 0``. Every grid is
+    processed as alone, so the live slices do not depend on ``n_live`` (bit for bit)."""
+    k, s, p = row.shape
+    q = max(1, 32 // k)
+    nc = -(-s // q)
+    sp = nc * q
+    pad = sp - s
+    f32 = jnp.float32
+
+    def padded(a, axis):  # repeat the last slice up to sp slices
+        if not pad:
+            return a
+        last = lax.slice_in_dim(a, a.shape[axis] - 1, a.shape[axis], axis=axis)
+        return jnp.concatenate([a, jnp.repeat(last, pad, axis=axis)], axis=axis)
+
+    row, col, origin = padded(row, 1), padded(col, 1), padded(origin, 1)
+    kern = padded(kernel, 0) if kernel.ndim == 3 else kernel
+    n_live = jnp.clip(jnp.asarray(n_live, jnp.int32), 0, s)
+
+    def body(c, bufs):
+        occ_b, prob_b, zone_b, tau_b = bufs
+        s0 = c * q
+        r, cl, o = (lax.dynamic_slice_in_dim(a, s0, q, axis=1) for a in (row, col, origin))
+        kr = lax.dynamic_slice_in_dim(kern, s0, q, axis=0) if kern.ndim == 3 else kern
+        lv = (s0 + jnp.arange(q, dtype=jnp.int32)) < n_live
+        occ = occupancy_crops(r, cl, o, active, crop) * lv[None, :, None, None].astype(f32)
+        prob = diffuse(occ, kr, normalize=normalize)
+        zones, tau = no_fly_zones(prob, coverage, batch_size=k * q)
+        put = lambda buf, a: lax.dynamic_update_slice_in_dim(buf, a, s0, axis=1)  # noqa: E731
+        return put(occ_b, occ), put(prob_b, prob), put(zone_b, zones), put(tau_b, tau)
+
+    z = jnp.zeros((k, sp, crop, crop), f32)
+    init = (z, z, jnp.zeros((k, sp, crop, crop), bool), jnp.zeros((k, sp), f32))
+    out = lax.fori_loop(0, (n_live + q - 1) // q, body, init)
+    return tuple(a[:, :s] for a in out) if pad else out
 
 
 def _keys_stage(zones, origin, terrain, *, rows: int):
@@ -511,7 +575,8 @@ def _pipeline(key, init, params, terrain, kernel, coverage, obs_sigma, t0, radiu
               active, *, cfg: ForecastConfig, n_slices: int) -> Forecast:
     """The whole forecast (stages 1–6): the zones program, then the table's two."""
     fc = _zone_stage_jit(key, init, params, terrain, kernel, coverage, obs_sigma, t0,
-                         radius, kind, active, cfg=cfg, n_slices=n_slices)
+                         radius, kind, active, jnp.int32(n_slices), cfg=cfg,
+                         n_slices=n_slices)
     table, exact = _table_stage(fc.zone_crop, fc.origin, terrain, rows=cfg.distance_rows,
                                 field_dtype=cfg.field_dtype)
     return fc._replace(table=table, exact=exact)
@@ -550,6 +615,19 @@ def _kernel_np(cell_km, mu, sigma, r, truncate, normalize) -> np.ndarray:
     return g.astype(np.float32)
 
 
+@functools.lru_cache(maxsize=64)
+def _kernels_np(cell_km, mu, sigma, n_slices, dt_h, radius, truncate, normalize, growth):
+    """The concrete kernels of :func:`slice_kernels` (cached: the replanning driver asks
+    for the same ones at every refresh). Read-only."""
+    if growth == "none":
+        out = _kernel_np(cell_km, mu, sigma, radius, truncate, normalize)
+    else:
+        out = np.stack([_kernel_np(cell_km, mu, sigma * f, radius, truncate, normalize)
+                        for f in _sigma_factors(n_slices, dt_h, growth)])
+    out.setflags(write=False)
+    return out
+
+
 def _kernel_jnp(cell_km, mu, sigma, r, truncate, normalize):
     i = jnp.arange(-r, r + 1, dtype=jnp.float32)
     sig = jnp.asarray(sigma, jnp.float32)[..., None, None]
@@ -576,13 +654,11 @@ def slice_kernels(cell_km: float, mu, sigma, n_slices: int, dt_h: float, *, radi
     in float64 NumPy (as :func:`~uah_jax.threats.diffusion.diffusion_kernel`), traced ones
     in float32 JAX.
     """
-    fac = _sigma_factors(n_slices, dt_h, growth)
     if not (_is_tracer(mu) or _is_tracer(sigma)):
-        mu, sigma = float(mu), float(sigma)
-        if growth == "none":
-            return jnp.asarray(_kernel_np(cell_km, mu, sigma, radius, truncate, normalize))
-        return jnp.asarray(np.stack([_kernel_np(cell_km, mu, sigma * f, radius, truncate,
-                                                normalize) for f in fac]))
+        return jnp.asarray(_kernels_np(float(cell_km), float(mu), float(sigma), int(n_slices),
+                                       float(dt_h), int(radius), float(truncate),
+                                       bool(normalize), growth))
+    fac = _sigma_factors(n_slices, dt_h, growth)
     sig = jnp.asarray(sigma, jnp.float32)
     if growth == "none":
         return _kernel_jnp(cell_km, mu, sig, radius, truncate, normalize)
@@ -646,10 +722,10 @@ def _prepare_all(scenario: Scenario, t0, horizon_h, states, options) -> _Prepare
     if states is not None:
         init = _check_states(states, k_real, k, scenario)
     t_total = t0 + (n_slices - 1) * cfg.dt_h
-    plist = [_motion.step_params(slots.motion[i], int(slots.intention[i]), dt=cfg.dt_h,
-                                 t_total=1.0, slope_block=cfg.slope_block,
-                                 speed_model=cfg.speed_model) for i in range(k)]
-    params = jax.tree.map(lambda *a: jnp.stack(a), *plist)
+    plist = [_motion._step_params_np(slots.motion[i], int(slots.intention[i]), dt=cfg.dt_h,
+                                     t_total=1.0, slope_block=cfg.slope_block,
+                                     speed_model=cfg.speed_model) for i in range(k)]
+    params = jax.tree.map(lambda *a: jnp.asarray(np.stack(a)), *plist)
     f32 = jnp.float32
     if _is_tracer(fp.flat_deg):
         flat = jnp.asarray(fp.flat_deg, f32) * f32(math.pi / 180.0)
@@ -750,7 +826,7 @@ def forecast(key, scenario: Scenario, t0: float = 0.0, horizon_h: float | None =
 
 
 def forecast_zones(key, scenario: Scenario, t0: float = 0.0, horizon_h: float | None = None,
-                   *, states: ThreatState | None = None, **options) -> Forecast:
+                   *, states: ThreatState | None = None, live_h=None, **options) -> Forecast:
     """:func:`forecast` without its distance table: stages 1–4 only (simulate →
     occupancy → diffusion → zones), the same zones as :func:`forecast` with the same
     arguments.
@@ -760,9 +836,33 @@ def forecast_zones(key, scenario: Scenario, t0: float = 0.0, horizon_h: float | 
     replanning driver's collision warning needs. ``table`` and ``exact`` are ``None``;
     :func:`add_table` computes them when a plan needs the cost's field.
 
-    Args and Raises: as :func:`forecast`.
+    Args:
+        live_h: compute only the slices up to ``t0 + live_h`` (h; may be traced); the
+            later slices keep the shapes but are empty (zero probability, no zone,
+            particles held at their last computed state) and cost ~nothing. The
+            computed slices equal the full forecast's bit for bit (same key, same
+            compiled program). ``None``: every slice. The replanning driver checks the
+            rest of a plan this way, with ``live_h`` just past the plan's arrival.
+        others: as :func:`forecast`.
+
+    Raises: as :func:`forecast`, and ``ValueError`` for a negative or non-finite
+    ``live_h``.
     """
-    return _run(key, scenario, t0, horizon_h, states, options, _zone_stage_jit)
+    def program(*args, cfg, n_slices):
+        if live_h is None:
+            n_live = jnp.int32(n_slices)
+        elif _is_tracer(live_h):
+            n_live = jnp.clip(jnp.ceil(jnp.asarray(live_h, jnp.float32) / cfg_dt - 1e-6)
+                              .astype(jnp.int32) + 1, 1, n_slices)
+        else:
+            n_live = jnp.int32(min(n_slices, int(math.ceil(live_h / cfg_dt - 1e-9)) + 1))
+        return _zone_stage_jit(*args, n_live, cfg=cfg, n_slices=n_slices)
+
+    if live_h is not None and not _is_tracer(live_h):
+        if isinstance(live_h, bool) or not math.isfinite(float(live_h)) or live_h < 0:
+            raise ValueError(f"`live_h` (={live_h!r}) must be None or a finite number >= 0")
+    cfg_dt = float(options.get("dt_h", ForecastConfig.dt_h))
+    return _run(key, scenario, t0, horizon_h, states, options, program)
 
 
 def add_table(fc: Forecast, scenario: Scenario, *, distance_rows: int = 48,

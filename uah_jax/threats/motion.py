@@ -200,15 +200,27 @@ def step_params(motion: MotionParams, intention: int, *, dt: float, t_total: flo
                          f"{motion.max_slope_deg})")
     if not (math.isfinite(lookahead_km) and lookahead_km >= 0):
         raise ValueError(f"`lookahead_km` (={lookahead_km!r}) must be >= 0")
-    f = lambda v: jnp.asarray(v, jnp.float32)  # noqa: E731
+    return jax.tree.map(jnp.asarray, _step_params_np(
+        motion, intention, dt=dt, t_total=t_total, flat_deg=flat_deg,
+        lookahead_km=lookahead_km, slope_block=slope_block, mobile=mobile,
+        speed_model=speed_model))
+
+
+def _step_params_np(motion: MotionParams, intention: int, *, dt: float, t_total: float,
+                    flat_deg: float = 0.5, lookahead_km: float = 0.0,
+                    slope_block: bool = True, mobile: bool = True,
+                    speed_model: str = "recover") -> StepParams:
+    """:func:`step_params` as NumPy scalars, unvalidated (the forecast stacks K of them
+    on the host and moves them to the device once)."""
+    f = np.float32
     return StepParams(
         pi_i=f(motion.c1 if intention == 1 else motion.c2),
-        intention=jnp.asarray(intention, jnp.int32), tau1=f(motion.tau1),
+        intention=np.int32(intention), tau1=f(motion.tau1),
         tau2=f(motion.tau2), zeta=f(motion.zeta), max_slope=f(math.radians(motion.max_slope_deg)),
         mean_speed=f(motion.mean_speed_kmh), dt=f(dt), t_total=f(t_total),
         flat=f(math.radians(flat_deg)), lookahead_km=f(lookahead_km),
-        slope_block=jnp.asarray(bool(slope_block)), mobile=jnp.asarray(bool(mobile)),
-        recover=jnp.asarray(speed_model == "recover"))
+        slope_block=np.bool_(bool(slope_block)), mobile=np.bool_(bool(mobile)),
+        recover=np.bool_(speed_model == "recover"))
 
 
 def initial_states(scenario: Scenario, pad_to: int | None = None) -> ThreatState:
