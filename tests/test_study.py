@@ -173,6 +173,16 @@ SHARDED = textwrap.dedent("""
         a = study.run_algorithm(algo, p, keys, 400)
         b = study.run_algorithm(algo, p, keys, 400, devices="all")
         out[algo] = [a.final.tolist(), b.final.tolist(), a.curve.tolist(), b.curve.tolist()]
+    # the planner and the evosax peers are split by optim.map_seeds
+    others = [("planner", study.get_problem("map1"), 3, 600)]
+    from uah_jax.study.algorithms import available
+    if available("evosax-de", p) is None:
+        others.append(("evosax-de", p, 5, 400))
+    for algo, prob, n, evals in others:
+        ks = jax.random.split(jax.random.key(1), n)
+        a = study.run_algorithm(algo, prob, ks, evals)
+        b = study.run_algorithm(algo, prob, ks, evals, devices="all")
+        out[algo] = [a.final.tolist(), b.final.tolist(), a.curve.tolist(), b.curve.tolist()]
     print(json.dumps(dict(n=len(jax.devices()), out=out)))
 """)
 
@@ -212,3 +222,24 @@ def test_cells_of_a_problem_share_one_compiled_assessment(tiny):
     again = study.run(["map1"], ALGOS, out=None, progress=None, pictures=False, **TINY)
     assert set(again.cells["map1"]) == set(ALGOS)
     assert runner._batch_assess()._cache_size() == before  # no new program per cell
+
+
+AUTO = textwrap.dedent("""
+    import json, os
+    import jax
+    from uah_jax.cli.bench import _auto_devices
+    got = _auto_devices()
+    print(json.dumps(dict(got=got, n=len(jax.devices()), cores=len(os.sched_getaffinity(0)))))
+""")
+
+
+@pytest.mark.parametrize("flags", ["", "--xla_force_host_platform_device_count=3"])
+def test_bench_auto_devices_gives_one_cpu_device_per_core_unless_told(flags):
+    env = dict(os.environ, XLA_FLAGS=flags, JAX_PLATFORMS="cpu")
+    res = subprocess.run([sys.executable, "-c", AUTO], capture_output=True, text=True,
+                         env=env, cwd=ROOT, timeout=120)
+    assert res.returncode == 0, res.stderr[-2000:]
+    d = json.loads(res.stdout.strip().splitlines()[-1])
+    want = 3 if flags else d["cores"]
+    assert d["n"] == want
+    assert d["got"] == ("all" if want > 1 else None)

@@ -7,8 +7,11 @@ per cell, and writes into ``DIR`` the per-cell raw results (``cells/``), ``summa
 ``summary.csv``, ``pairwise.csv`` (Mann-Whitney U and Wilcoxon signed-rank with Holm
 correction), ``results.json`` and the pictures (convergence bands, final-value box plots,
 success rates, the best path of each algorithm). Rerunning the same command skips the
-finished cells. ``--devices all`` shards each batch of seeds over the visible devices (on
-a CPU: ``XLA_FLAGS=--xla_force_host_platform_device_count=N``).
+finished cells. Each batch of seeds is split over the devices: by default (``--devices
+auto``) every visible device, and on a CPU one device per core (the process's CPU
+affinity; XLA runs most of a program on one thread per device, so this is what uses all
+cores). ``--devices 1`` runs on one device; ``XLA_FLAGS=--xla_force_host_platform_device_count=N``
+set by the user is left alone.
 """
 
 from __future__ import annotations
@@ -43,8 +46,9 @@ def add_parser(subparsers):
     p.add_argument("--seed", type=int, default=0, help="base PRNG seed (default: 0)")
     p.add_argument("--n", type=int, default=20, help="waypoints of the path problems (20)")
     p.add_argument("--dim", type=int, default=30, help="dimension of the test functions (30)")
-    p.add_argument("--devices", default=None,
-                   help="shard seeds over devices: 'all' or a number (default: one device)")
+    p.add_argument("--devices", default="auto",
+                   help="shard seeds over devices: 'auto' (default: all; on a CPU one per "
+                   "core), 'all' or a number")
     p.add_argument("--no-pictures", action="store_true", help="tables only")
     p.add_argument("--out", default="uah_bench", help="output folder (default: uah_bench)")
     return p
@@ -80,11 +84,14 @@ def run(args) -> int:
             raise CliError(f"unknown problem {p!r}: use any of {list(study.DEFAULT_PROBLEMS)} "
                            "or a scenario .json file")
     devices = args.devices
-    if devices is not None and devices != "all":
+    if devices == "auto":
+        devices = _auto_devices()
+    elif devices != "all":
         try:
             devices = int(devices)
         except ValueError:
-            raise CliError(f"--devices must be 'all' or a number (got {devices!r})") from None
+            raise CliError(f"--devices must be 'auto', 'all' or a number "
+                           f"(got {devices!r})") from None
         import jax
 
         if not 1 <= devices <= len(jax.devices()):
@@ -100,3 +107,23 @@ def run(args) -> int:
     for f in result.files:
         print(f"wrote {f}")
     return 0
+
+
+def _auto_devices():
+    """``"all"`` after giving the CPU backend one device per core (when JAX has not
+    started yet and the user set no device count), or ``None`` with one device."""
+    import os
+
+    import jax
+    from jax._src import xla_bridge
+
+    flags = os.environ.get("XLA_FLAGS", "")
+    if (not xla_bridge.backends_are_initialized()
+            and "xla_force_host_platform_device_count" not in flags
+            and jax.config.jax_num_cpu_devices in (-1, None)):
+        try:
+            cores = len(os.sched_getaffinity(0))
+        except AttributeError:  # not on Linux
+            cores = os.cpu_count() or 1
+        jax.config.update("jax_num_cpu_devices", max(1, cores))
+    return "all" if len(jax.devices()) > 1 else None

@@ -18,7 +18,7 @@ from uah_jax.optim._refine import (
     temperatures,
 )
 from uah_jax.optim.abc import ABCConfig, ABCParams
-from uah_jax.optim.api import Result, converged_at, solve, solve_many
+from uah_jax.optim.api import Result, converged_at, map_seeds, solve, solve_many
 from uah_jax.optim.colony import ColonyState, Info, n_iter_for, uniform_init
 from uah_jax.optim.cts_abc import VARIANTS, CTSConfig, CTSParams
 from uah_jax.optim.registry import ALGORITHMS, Algorithm
@@ -46,6 +46,7 @@ __all__ = [
     "registry",
     "solve",
     "solve_many",
+    "map_seeds",
     "temperatures",
     "uniform_init",
 ]

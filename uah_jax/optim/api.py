@@ -318,6 +318,47 @@ def solve_many(
     return jax.tree_util.tree_map(lambda a: a[:n], out)
 
 
+@functools.partial(jax.jit, static_argnames=("fn", "static", "mesh"))
+def _map_seeds_jit(keys, args, *, fn, static, mesh):
+    kw = dict(static)
+    body = jax.shard_map(lambda k, a: fn(k, *a, **kw), mesh=mesh,
+                         in_specs=(PartitionSpec("seeds"), PartitionSpec()),
+                         out_specs=PartitionSpec("seeds"), check_vma=False)
+    return body(keys, args)
+
+
+def map_seeds(fn: Callable, keys: Array, *args: Any, devices: Any = None, **static: Any):
+    """``fn(keys, *args, **static)`` with the batch of ``keys [B]`` split over devices.
+
+    For any batched-over-seeds computation that is not a registry solve (the planner's
+    :func:`~uah_jax.plan_paths`, a peer optimiser): ``fn`` maps ``[b]`` keys to outputs
+    whose every leaf has a leading ``[b]`` axis; ``args`` (pytrees of arrays) are
+    replicated on every device, ``static`` are hashable keyword arguments (static under
+    ``jit``). As in :func:`solve_many`, the batch is padded to a multiple of the device
+    count with copies of the last key, each device runs its slice (``jax.shard_map``),
+    and the padding is dropped, so any ``B`` works on any number of devices; per-seed
+    results equal the unsharded ones up to float32 rounding.
+
+    Args:
+        fn: a module-level function (hashed by identity, like a jit's static argument).
+        keys: ``[B]`` typed keys.
+        *args: replicated arguments.
+        devices: ``None`` (no sharding: ``fn`` is called directly), ``"all"``, an int or
+            a sequence of devices.
+        **static: static keyword arguments of ``fn``.
+    """
+    if devices is None:
+        return fn(keys, *args, **static)
+    devs = _resolve_devices(devices)
+    n = keys.shape[0]
+    pad = (-n) % len(devs)
+    if pad:
+        keys = jnp.concatenate([keys, jnp.broadcast_to(keys[-1:], (pad,))])
+    mesh = Mesh(np.asarray(devs), ("seeds",))
+    out = _map_seeds_jit(keys, args, fn=fn, static=tuple(sorted(static.items())), mesh=mesh)
+    return jax.tree_util.tree_map(lambda a: a[:n], out)
+
+
 def _resolve_devices(devices: Any) -> list:
     avail = jax.devices()
     if isinstance(devices, str):

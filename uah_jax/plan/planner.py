@@ -225,7 +225,8 @@ def plan_path(key, problem: Problem, *, search_problem: Problem | None = None,
 
 
 def plan_paths(keys, problem: Problem, *, search_problem: Problem | None = None,
-               chunk_size: int | None = None, **options: Any) -> PlanResult:
+               chunk_size: int | None = None, devices: Any = None,
+               **options: Any) -> PlanResult:
     """:func:`plan_path` for a batch of keys ``[B]`` in one compiled program (``vmap``).
 
     Args:
@@ -234,6 +235,10 @@ def plan_paths(keys, problem: Problem, *, search_problem: Problem | None = None,
         chunk_size: ``None`` vmaps all keys at once; an int runs chunks of that many
             keys in a ``lax.map`` (bounded memory; gather-bound fields such as the exact
             forecast field run faster per seed in small chunks).
+        devices: ``None`` (one device), ``"all"``, an int or a sequence of devices:
+            the keys are split over them (:func:`uah_jax.optim.map_seeds`; on a CPU,
+            ``jax.config.update("jax_num_cpu_devices", n)`` before first use gives n
+            devices, each running on its own core).
 
     Returns:
         :class:`PlanResult` with a leading ``[B]`` axis.
@@ -245,4 +250,5 @@ def plan_paths(keys, problem: Problem, *, search_problem: Problem | None = None,
     if chunk_size is not None and (isinstance(chunk_size, bool) or int(chunk_size) < 1):
         raise ValueError(f"`chunk_size` (={chunk_size!r}) must be None or >= 1")
     chunk = None if chunk_size is None else int(chunk_size)
-    return _plan_many_jit(keys, problem, search_problem, _config(options), chunk)
+    return optim.map_seeds(_plan_many_jit, keys, problem, search_problem, devices=devices,
+                           cfg=_config(options), chunk=chunk)

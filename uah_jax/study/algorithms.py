@@ -157,7 +157,9 @@ def run_algorithm(name: str, problem, keys, evals: int, *, devices=None,
         keys: ``[N]`` typed PRNG keys (one per seed; the same keys for every algorithm,
             so seeds pair across algorithms).
         evals: the evaluation budget per seed.
-        devices: passed to :func:`uah_jax.optim.solve_many` (shard the seeds).
+        devices: shard the seeds over devices (:func:`uah_jax.optim.solve_many`, and
+            :func:`uah_jax.optim.map_seeds` for the planner and evosax; pygmo runs on
+            the host).
         chunk_size: passed to :func:`uah_jax.optim.solve_many`.
 
     Raises:
@@ -170,10 +172,10 @@ def run_algorithm(name: str, problem, keys, evals: int, *, devices=None,
     if name in _registry():
         return _run_registry(name, problem, keys, evals, devices, chunk_size)
     if name == "planner":
-        return _run_planner(problem, keys, evals)
+        return _run_planner(problem, keys, evals, devices)
     if name.startswith("evosax-"):
-        return _run_evosax(name, problem, keys, evals)
-    return _run_pygmo(problem, keys, evals)
+        return _run_evosax(name, problem, keys, evals, devices)
+    return _run_pygmo(problem, keys, evals)  # C++, one process: no devices
 
 
 def _run_registry(name, problem, keys, evals, devices, chunk_size) -> Batch:
@@ -197,14 +199,15 @@ def _run_registry(name, problem, keys, evals, devices, chunk_size) -> Batch:
                  np.asarray(r.converged_at), sec, comp)
 
 
-def _run_planner(problem, keys, evals) -> Batch:
+def _run_planner(problem, keys, evals, devices=None) -> Batch:
     """:func:`uah_jax.plan_paths` at ``max_evals=evals``. Its history is per colony
     iteration; the curve spreads it evenly over the evaluations spent (an approximation
     of the x axis: every iteration of a colony costs about the same)."""
     import uah_jax
     from uah_jax.optim import converged_at
 
-    fn = functools.partial(uah_jax.plan_paths, keys, problem.problem, max_evals=int(evals))
+    fn = functools.partial(uah_jax.plan_paths, keys, problem.problem, max_evals=int(evals),
+                           devices=devices)
     r, sec, comp = _timed(fn)
     hist = np.asarray(r.history, np.float64)
     n_evals = np.asarray(r.n_evals)
@@ -301,11 +304,14 @@ def _evosax_batch(keys, lower, upper, data, *, name, objective, gens):
     return f, x, hist, n0
 
 
-def _run_evosax(name, problem, keys, evals) -> Batch:
+def _run_evosax(name, problem, keys, evals, devices=None) -> Batch:
+    from uah_jax.optim import map_seeds
+
     gens_budget = int(evals) - (0 if name == "evosax-cmaes" else SN)
     gens = max(1, gens_budget // SN)
-    fn = functools.partial(_evosax_batch, keys, problem.lower, problem.upper, problem.data,
-                           name=name, objective=problem.objective, gens=gens)
+    fn = functools.partial(map_seeds, _evosax_batch, keys, problem.lower, problem.upper,
+                           problem.data, devices=devices, name=name,
+                           objective=problem.objective, gens=gens)
     with jax.numpy_rank_promotion("allow"):  # evosax broadcasts [D] against [SN, D]
         (f, x, hist, n0), sec, comp = _timed(fn)
     n0 = np.asarray(n0)
