@@ -19,7 +19,7 @@ from uah_jax.scenario import CostParams, Scenario, UAHParams
 from uah_jax.terrain import Terrain
 from uah_jax.threats.polygons import scenario_field
 
-__all__ = ["Problem", "make_problem", "decode", "straight_line", "G_ACCEL"]
+__all__ = ["Problem", "make_problem", "decode", "straight_line", "point_x", "G_ACCEL"]
 
 #: Gravitational acceleration, m/s² (eq. 32).
 G_ACCEL = 9.81
@@ -27,7 +27,7 @@ G_ACCEL = 9.81
 _DATA_FIELDS = (
     "start", "target", "xs", "lower", "upper", "terrain", "field", "t0", "weights", "cv",
     "kappa1", "inv_rcs", "lambdas", "h_safe", "h_con", "speed_kmh", "turn_coef",
-    "max_turn_rad", "tan_pitch", "d_min",
+    "max_turn_rad", "tan_pitch", "d_min", "columns",
 )
 _META_FIELDS = ("n_waypoints", "segment_samples", "kappa2")
 
@@ -50,6 +50,10 @@ class Problem:
         turn_coef: ``g n_max / v^2`` in 1/km (so ``phi_max = turn_coef * L_km``, eq. 32).
         max_turn_rad: cap on phi_max (pi when uncapped). tan_pitch: tan(max pitch).
         d_min: lower clamp of threat distances, km.
+        columns: ``field``'s table pre-interpolated at the evaluation points' fixed x
+            (:func:`~uah_jax.threats.grid_field.field_columns`; ``None`` for analytic
+            fields or when disabled): the cost then reads two table rows per point
+            instead of four corners (same values up to float32 rounding).
         n_waypoints: n (static). segment_samples: samples inside each segment (static;
             0 = the paper, waypoints only). kappa2: radar exponent (static, so integer
             exponents compile to multiplications).
@@ -75,6 +79,7 @@ class Problem:
     max_turn_rad: Any
     tan_pitch: Any
     d_min: Any
+    columns: Any = None
     n_waypoints: int = 20
     segment_samples: int = 4
     kappa2: float = 1.0
@@ -83,9 +88,17 @@ class Problem:
         """A copy with some data fields changed (e.g. ``field=``, ``t0=``, ``weights=``).
 
         To plan from a new start point use ``make_problem(scenario, start=..., t0=...)``:
-        the planes ``xs`` and the box depend on the start and are rebuilt there.
+        the planes ``xs`` and the box depend on the start and are rebuilt there. A new
+        ``field`` (or ``start``, ``target``, ``xs``) rebuilds ``columns`` when the problem
+        had them.
         """
-        return dataclasses.replace(self, **changes)
+        new = dataclasses.replace(self, **changes)
+        if (self.columns is not None and "columns" not in changes
+                and {"field", "start", "target", "xs"} & set(changes)):
+            from uah_jax.threats.grid_field import field_columns
+
+            new = dataclasses.replace(new, columns=field_columns(new.field, point_x(new)))
+        return new
 
 
 jax.tree_util.register_dataclass(Problem, data_fields=list(_DATA_FIELDS),
@@ -95,9 +108,20 @@ _COST_NAMES = {f.name for f in dataclasses.fields(CostParams)}
 _UAH_NAMES = {f.name for f in dataclasses.fields(UAHParams)}
 
 
+def point_x(problem: Problem):
+    """``[P]`` x (km) of the cost's evaluation points (fixed by the problem: the planes
+    and fixed fractions of the segments between them; see
+    :func:`~uah_jax.cost.path_points`)."""
+    from uah_jax.cost.terms import _interp_matrices
+
+    interp = _interp_matrices(problem.n_waypoints, problem.segment_samples)[0]
+    wx = jnp.concatenate([problem.start[:1], problem.xs, problem.target[:1]])
+    return wx @ jnp.asarray(interp, wx.dtype)
+
+
 def make_problem(scenario: Scenario, field=None, n_waypoints: int = 20, *,
                  segment_samples: int = 4, t0: float = 0.0, start=None,
-                 **cost_options) -> Problem:
+                 columns: bool = True, **cost_options) -> Problem:
     """Builds the :class:`Problem` of a scenario.
 
     Args:
@@ -112,6 +136,10 @@ def make_problem(scenario: Scenario, field=None, n_waypoints: int = 20, *,
         t0: time (h) at the start point.
         start: ``(x, y, z)`` to plan from instead of the scenario's S (replanning). Its x
             defines the first plane spacing, so it must differ from T's x.
+        columns: pre-interpolate a gridded field (a forecast's) at the evaluation
+            points' fixed x (``Problem.columns``: about half the cost of an exact
+            forecast field, up to :data:`~uah_jax.threats.grid_field.COLUMNS_MAX_BYTES`
+            of memory); ``False`` reads the field's table directly.
         **cost_options: overrides of any :class:`~uah_jax.scenario.CostParams` or
             :class:`~uah_jax.scenario.UAHParams` field (e.g. ``w2=2.0``,
             ``max_turn_deg=None``, ``h_safe=50``), validated like the scenario.
@@ -158,7 +186,7 @@ def make_problem(scenario: Scenario, field=None, n_waypoints: int = 20, *,
     max_turn = math.pi if uah.max_turn_deg is None else math.radians(uah.max_turn_deg)
     d_min = 0.5 * scenario.cell_km if cost.d_min_km is None else cost.d_min_km
     f32 = lambda v: jnp.asarray(v, jnp.float32)  # noqa: E731
-    return Problem(
+    problem = Problem(
         start=f32(s), target=f32(tgt), xs=f32(xs), lower=f32(lower), upper=f32(upper),
         terrain=terrain, field=field, t0=f32(t0),
         weights=f32([cost.w1, cost.w2, cost.w3]),
@@ -171,6 +199,12 @@ def make_problem(scenario: Scenario, field=None, n_waypoints: int = 20, *,
         d_min=f32(d_min), n_waypoints=n, segment_samples=int(segment_samples),
         kappa2=float(cost.kappa2),
     )
+    if columns:
+        from uah_jax.threats.grid_field import field_columns
+
+        problem = dataclasses.replace(problem,
+                                      columns=field_columns(field, point_x(problem)))
+    return problem
 
 
 def decode(problem: Problem, E) -> jnp.ndarray:

@@ -40,6 +40,7 @@ import numpy as np
 from jax import lax
 
 from uah_jax.cost.problem import Problem
+from uah_jax.threats.grid_field import sample_field
 
 __all__ = ["CostTerms", "cost_terms", "path_cost", "smooth_cost_terms", "smooth_path_cost",
            "path_points", "path_objective", "smooth_path_objective"]
@@ -190,7 +191,7 @@ def _threat_cost(problem: Problem, q: _Samples, step):
     long point axis is the vectorised one.
     """
     fld = problem.field
-    d2raw, h_near = fld.sample(q.x, q.y, q.t)  # [K, P]
+    d2raw, h_near = sample_field(fld, problem.columns, q.x, q.y, q.t)  # [K, P]
     d2 = jnp.maximum(d2raw, problem.d_min**2)
     inv_d = lax.rsqrt(d2)
     kind = fld.kind

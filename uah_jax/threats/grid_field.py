@@ -26,9 +26,11 @@ from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 from jax import lax
 
-__all__ = ["GridField", "FAR_KM"]
+__all__ = ["GridField", "GridColumns", "FAR_KM", "COLUMNS_MAX_BYTES", "field_columns",
+           "sample_field"]
 
 #: Distance stored for cells with no zone (km): far enough that every cost term is ~0,
 #: small enough for float16.
@@ -90,3 +92,99 @@ class GridField(NamedTuple):
         val = top + fv_ * (bot - top)  # [P, K, 2]
         d = val[..., 0].T  # [K, P]: threats first, points minor (the cost's layout)
         return d * d, val[..., 1].T
+
+
+# ---------------------------------------------------------------------------------------
+# Column form: the table pre-interpolated at points of fixed x
+# ---------------------------------------------------------------------------------------
+
+#: Largest column form :func:`field_columns` builds (bytes); above it the cost reads the
+#: table's four corners as usual.
+COLUMNS_MAX_BYTES = 512 * 2**20
+
+
+class GridColumns(NamedTuple):
+    """A :class:`GridField`'s table interpolated in x at ``P`` fixed x positions.
+
+    The path cost's evaluation points have fixed x (the planes ``P_1..P_n`` and fixed
+    fractions of the segments between them, eq. 1), so each point's column pair and
+    x-weight are known when the problem is made. Interpolating the table there once
+    (``[P, H, S K 2]``) leaves two contiguous reads per point (rows ``i0`` and ``i0 +
+    1``) instead of four, which roughly halves the cost of an exact forecast field (the
+    table reads are ~95 % of it). Equal to :meth:`GridField.sample` up to float32
+    rounding (the same trilinear interpolation, x first).
+
+    Attributes:
+        table: ``[P, H, S * K * 2]`` float32.
+    """
+
+    table: jnp.ndarray
+
+
+def _columns(field: GridField, x) -> GridColumns:
+    h, w, s, k, _ = field.table.shape
+    u = jnp.clip((jnp.asarray(x, jnp.float32) - field.x_min) * field.inv_cell, 0.0, w - 1.0)
+    j0 = jnp.clip(jnp.floor(u).astype(jnp.int32), 0, w - 2)
+    fu = (u - j0)[:, None, None]
+    tab = jnp.swapaxes(field.table.reshape((h, w, s * k * 2)), 0, 1)  # [W, H, SK2]
+    a = tab[j0].astype(jnp.float32)
+    b = tab[j0 + 1].astype(jnp.float32)
+    return GridColumns(a + fu * (b - a))
+
+
+def field_columns(field, x):
+    """The column form of ``field`` at points of fixed x ``[P]`` (for
+    :func:`sample_field`): a :class:`GridColumns` for a :class:`GridField` (``None``
+    when it would exceed :data:`COLUMNS_MAX_BYTES`), a tuple of those for a stacked field,
+    ``None`` for any other field (analytic fields need no reads)."""
+    if isinstance(field, GridField):
+        h, _, s, k, _ = field.table.shape
+        if 4 * int(np.shape(x)[0]) * h * s * k * 2 > COLUMNS_MAX_BYTES:
+            return None
+        return _columns(field, x)
+    sub = getattr(field, "fields", None)
+    if isinstance(sub, tuple):
+        cols = tuple(field_columns(f, x) for f in sub)
+        return cols if any(c is not None for c in cols) else None
+    return None
+
+
+def sample_field(field, columns, x, y, t):
+    """``field.sample(x, y, t)``, reading ``columns`` (from :func:`field_columns` at the
+    same ``x``) where there are any."""
+    if columns is None:
+        return field.sample(x, y, t)
+    if isinstance(columns, GridColumns):
+        return _sample_columns(field, columns, y, t)
+    out = [sample_field(f, c, x, y, t) for f, c in zip(field.fields, columns)]
+    return (jnp.concatenate([d for d, _ in out], axis=0),
+            jnp.concatenate([hh for _, hh in out], axis=0))
+
+
+def _sample_columns(field: GridField, cols: GridColumns, y, t):
+    h, w, s, k, _ = field.table.shape
+    f32 = jnp.float32
+    v = jnp.clip((y - field.y_min) * field.inv_cell, 0.0, h - 1.0)
+    i0 = jnp.clip(jnp.floor(v).astype(jnp.int32), 0, h - 2)
+    fv = v - i0
+    ns = 2 if s > 1 else 1
+    if s > 1:
+        ts = jnp.clip((t - field.t0) * field.inv_dt, 0.0, s - 1.0)
+        s0 = jnp.clip(jnp.floor(ts).astype(jnp.int32), 0, s - 2)
+        fs = ts - s0
+    else:
+        s0 = jnp.zeros_like(i0)
+        fs = jnp.zeros_like(fv)
+    blk = ns * k * 2
+    start = s0 * (k * 2)
+    pts = jnp.arange(y.shape[0], dtype=jnp.int32)
+
+    def row(di):
+        g = jax.vmap(lambda p, i, st: lax.dynamic_slice(cols.table, (p, i, st), (1, 1, blk)))(
+            pts, i0 + di, start).reshape((-1, ns, k, 2)).astype(f32)
+        return g[:, 0] + fs[:, None, None] * (g[:, 1] - g[:, 0]) if ns == 2 else g[:, 0]
+
+    lo, hi = row(0), row(1)
+    val = lo + fv[:, None, None] * (hi - lo)  # [P, K, 2]
+    d = val[..., 0].T
+    return d * d, val[..., 1].T
