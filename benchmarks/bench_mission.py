@@ -22,9 +22,7 @@ Prints tables and writes ``benchmarks/results/bench_mission.json``.
 from __future__ import annotations
 
 import argparse
-import json
 import os
-import platform
 import sys
 import time
 
@@ -34,22 +32,25 @@ import numpy as np
 import uah_jax
 from uah_jax.cli.plan import format_comparison
 from uah_jax.mission import compare_strategies, fly, world_keys
+from uah_jax.study.timing import machine, timed, write_json
 
 RESULTS = os.path.join(os.path.dirname(__file__), "results", "bench_mission.json")
 
 
-def one_mission(sc, seed):
+def one_mission(sc, seed, repeats=3):
     key = jax.random.key(seed)
     wk = world_keys(seed, 1)[0]
     t = time.perf_counter()
     fly(key, sc, world_key=wk, max_steps=2)  # compiles everything a mission runs
     compile_s = time.perf_counter() - t
-    t = time.perf_counter()
-    m = fly(key, sc, world_key=wk)
-    wall = time.perf_counter() - t
+    # The same mission `repeats` times (identical results): the median wall time; the
+    # breakdown is the last run's.
+    tmg = timed(fly, key, sc, world_key=wk, repeats=repeats, warmup=0)
+    m, wall = tmg.value, tmg.median
     tm = m.timings
     solves = [p.solve_s for p in m.plans[1:]]
-    return dict(compile_s=compile_s, wall_s=wall, forecast_s=tm["forecast"],
+    return dict(compile_s=compile_s, wall_s=wall, wall_runs_s=list(tmg.runs),
+                forecast_s=tm["forecast"],
                 table_s=tm.get("table", 0.0), solve_s=tm["solve"], check_s=tm["check"],
                 other_s=wall - tm["forecast"] - tm.get("table", 0.0) - tm["solve"]
                 - tm["check"], plans_ok=float(np.mean([p.success for p in m.plans])),
@@ -70,23 +71,25 @@ def main(argv=None):
     ap.add_argument("--predict-every", type=int, default=1,
                     help="forecast refresh (control steps) in the strategy comparison "
                          "(default 1, the driver's)")
+    ap.add_argument("--repeats", type=int, default=3,
+                    help="timed runs of the one mission (median quoted; default 3)")
     ap.add_argument("--skip-mission", action="store_true")
     ap.add_argument("--quick", action="store_true")
     a = ap.parse_args(argv)
     if a.quick:
-        a.worlds, a.fixed_worlds, a.maps = 1, 50, ["map1"]
-    res = dict(platform=platform.platform(), cpu_count=os.cpu_count(), jax=jax.__version__,
-               device=str(jax.devices()[0]), args=vars(a), maps={})
+        a.worlds, a.fixed_worlds, a.maps, a.repeats = 1, 50, ["map1"], 1
+    res = dict(machine=machine(), args=vars(a), maps={})
     for name in a.maps:
         sc = uah_jax.scenarios.get(name)
         r = {}
         if not a.skip_mission:
-            r["mission"] = one_mission(sc, 0)
+            r["mission"] = one_mission(sc, 0, a.repeats)
             mm = r["mission"]
             print(f"== {name}: one 'replan' mission (defaults) ==")
             print(mm["table"])
             print(f"compile {mm['compile_s']:.1f} s; mission {mm['wall_s']:.1f} s after "
-                  f"compilation (forecast zones {mm['forecast_s']:.1f}, distance tables "
+                  f"compilation (median of {a.repeats}; last run: forecast zones "
+                  f"{mm['forecast_s']:.1f}, distance tables "
                   f"{mm['table_s']:.1f}, solves {mm['solve_s']:.1f}, checks "
                   f"{mm['check_s']:.1f}, other {mm['other_s']:.1f}); {mm['steps']} steps, "
                   f"{mm['replans']} replans, {mm['solve_per_replan_s']:.2f} s per replan "
@@ -107,10 +110,7 @@ def main(argv=None):
         print(format_comparison(cmp))
         sys.stdout.flush()
         res["maps"][name] = r
-        os.makedirs(os.path.dirname(RESULTS), exist_ok=True)
-        with open(RESULTS + ".part", "w") as fh:
-            json.dump(res, fh, indent=1)
-        os.replace(RESULTS + ".part", RESULTS)
+        write_json(RESULTS, res)  # atomic; rewritten after each map
     print(f"wrote {RESULTS}")
 
 

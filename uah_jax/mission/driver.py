@@ -11,7 +11,9 @@
 3. **observe** them (position noise ``obs_sigma_km``, intentions known) and refresh the
    forecast's zones from the observation every ``predict_every`` steps, with the same
    number of slices as the pre-plan's (its horizon reaches past the pre-plan's arrival
-   at T); the distance table is computed only when a plan is made;
+   at T), computed only up to just past the plan's arrival (``forecast_zones(live_h=)``;
+   a replan first extends it to the whole horizon, same key); the distance table is
+   computed only when a plan is made;
 4. **warn**: if a point of the rest of the plan, timed at the UAH's speed, comes within
    a threat's R_max (or a no-fly zone's margin) of the newest forecast's zones
    (``d_b <= R_max`` at its arrival time) within ``lookahead_h`` (default: the whole
