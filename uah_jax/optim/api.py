@@ -337,7 +337,9 @@ def map_seeds(fn: Callable, keys: Array, *args: Any, devices: Any = None, **stat
     ``jit``). As in :func:`solve_many`, the batch is padded to a multiple of the device
     count with copies of the last key, each device runs its slice (``jax.shard_map``),
     and the padding is dropped, so any ``B`` works on any number of devices; per-seed
-    results equal the unsharded ones up to float32 rounding.
+    results equal the unsharded ones up to float32 rounding. (On forced CPU devices, a
+    program with a linear-algebra call that uses the host thread pool, such as a batched
+    ``eigh``, can hang: the study does not split evosax's CMA-ES for that reason.)
 
     Args:
         fn: a module-level function (hashed by identity, like a jit's static argument).

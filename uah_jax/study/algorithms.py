@@ -307,6 +307,11 @@ def _evosax_batch(keys, lower, upper, data, *, name, objective, gens):
 def _run_evosax(name, problem, keys, evals, devices=None) -> Batch:
     from uah_jax.optim import map_seeds
 
+    if name == "evosax-cmaes":
+        # Not split: on forced CPU devices its batched eigh (a LAPACK call that uses the
+        # host thread pool) hangs once each device holds more than a few seeds (seen
+        # with 2 devices on 2 cores at >= 16 seeds; 4 seeds ran).
+        devices = None
     gens_budget = int(evals) - (0 if name == "evosax-cmaes" else SN)
     gens = max(1, gens_budget // SN)
     fn = functools.partial(map_seeds, _evosax_batch, keys, problem.lower, problem.upper,
