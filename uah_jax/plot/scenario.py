@@ -86,7 +86,9 @@ def plot_scenario(scenario, paths=None, labels=None, title=None, fig=None):
     seg = np.linspace(0.0, 1.0, _PROFILE_SAMPLES + 1)[:-1]
     for i, (p, lab) in enumerate(zip(paths, labels)):
         colour = PATH_COLOURS[i % len(PATH_COLOURS)]
-        ax.plot(p[:, 0], p[:, 1], "-o", ms=3, lw=2, color=colour, label=lab)
+        # past the colours, the same colours dashed: up to 3x as many paths stay distinct
+        ls = ("-", "--", ":")[(i // len(PATH_COLOURS)) % 3]
+        ax.plot(p[:, 0], p[:, 1], marker="o", ls=ls, ms=3, lw=2, color=colour, label=lab)
         # Profile: densify each segment to show the terrain under the path.
         dense = (p[:-1, None] + seg[:, None] * (p[1:, None] - p[:-1, None])).reshape(-1, 3)
         dense = np.concatenate([dense, p[-1:]])
@@ -96,7 +98,7 @@ def plot_scenario(scenario, paths=None, labels=None, title=None, fig=None):
         if i == 0:
             prof.fill_between(dist, 0, ground, color="saddlebrown", alpha=0.4, label="terrain")
             prof.plot(dist, ground + scenario.uah.h_safe, "k:", lw=0.8, label="terrain + H_safe")
-        prof.plot(dist, dense[:, 2], color=colour, lw=1.8, label=lab)
+        prof.plot(dist, dense[:, 2], color=colour, ls=ls, lw=1.8, label=lab)
     finish_map_axes(ax, ext)
     ax.set_title(title or f"{scenario.name}: terrain, threats (R_max), S and T")
     prof.set_xlabel("horizontal distance along the path (km)")
