@@ -1,7 +1,10 @@
 """The notebooks in ``notebooks/`` run top to bottom, and the committed ones carry figures.
 
 Execution: every notebook runs in its own Python kernel (nbclient) with
-``UAH_NOTEBOOK_SIZE=ci`` (smaller seeds, particles and budgets), two kernels at a time;
+``UAH_NOTEBOOK_SIZE=ci`` (fewer seeds, particles and keys, smaller budgets, and fewer
+compiled programs: on a CPU compiling is most of a notebook's time, so the ci size skips
+the swept shapes and the study rows that no later cell reads; each notebook says at its
+top what it shrinks), two kernels at a time;
 a cell that raises fails that notebook's test with the cell's traceback. The executed
 copies stay in memory: the committed files keep the outputs of a full-size run.
 
@@ -27,7 +30,7 @@ FOLDER = Path(__file__).resolve().parents[1] / "notebooks"
 NOTEBOOKS = ("01_quickstart.ipynb", "02_threat_forecast.ipynb",
              "03_compare_optimisers.ipynb", "04_mission.ipynb")
 #: Longest first, so that two kernels finish at about the same time.
-RUN_ORDER = ("03_compare_optimisers.ipynb", "01_quickstart.ipynb", "04_mission.ipynb",
+RUN_ORDER = ("04_mission.ipynb", "01_quickstart.ipynb", "03_compare_optimisers.ipynb",
              "02_threat_forecast.ipynb")
 CELL_TIMEOUT_S = 600
 MAX_BYTES = 2_000_000
