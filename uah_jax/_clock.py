@@ -23,7 +23,14 @@ COMPILE_EVENTS = ("/jax/core/compile/jaxpr_trace_duration",
 
 
 class CompileClock:
-    """A context manager that sums JAX's compilation time while open, with timed sections.
+    """A context manager that measures JAX's compilation time while open, with timed
+    sections.
+
+    Each event is the interval ``[now - duration, now]`` (listeners run when the phase
+    ends). Traces nest — tracing an outer ``jit`` traces the inner ones, each reporting
+    its own duration inside the outer's — so compilation time is the length of the
+    *union* of the intervals, not their sum (the sum counted nested traces twice and
+    could exceed the wall time of a first call).
 
     Examples:
         >>> with CompileClock() as clock:
@@ -34,10 +41,30 @@ class CompileClock:
 
     def __init__(self):
         self.compile_s = 0.0
+        self._spans: list[list[float]] = []  # disjoint [start, end], in time order
 
     def _listen(self, event, duration, **_):
-        if event in COMPILE_EVENTS:
-            self.compile_s += duration
+        if event not in COMPILE_EVENTS:
+            return
+        end = time.perf_counter()
+        start = end - float(duration)
+        spans = self._spans
+        while spans and spans[-1][1] >= start:  # overlaps (nested or adjacent): merge
+            s0, e0 = spans.pop()
+            self.compile_s -= e0 - s0
+            start, end = min(start, s0), max(end, e0)
+        spans.append([start, end])
+        self.compile_s += end - start
+
+    def compile_between(self, t0: float, t1: float) -> float:
+        """Compilation time (s) inside the wall-clock window ``[t0, t1]``
+        (``time.perf_counter`` values)."""
+        total = 0.0
+        for s0, e0 in reversed(self._spans):
+            if e0 < t0:
+                break
+            total += max(0.0, min(e0, t1) - max(s0, t0))
+        return total
 
     def __enter__(self):
         jax.monitoring.register_event_duration_secs_listener(self._listen)
@@ -52,13 +79,13 @@ class CompileClock:
         """Times the block: the yielded object gets ``run_s`` (wall minus compilation)
         and ``compile_s`` when the block ends."""
         out = _Section()
-        t0, c0 = time.perf_counter(), self.compile_s
+        t0 = time.perf_counter()
         try:
             yield out
         finally:
-            wall = time.perf_counter() - t0
-            out.compile_s = min(self.compile_s - c0, wall)
-            out.run_s = wall - out.compile_s
+            t1 = time.perf_counter()
+            out.compile_s = min(self.compile_between(t0, t1), t1 - t0)
+            out.run_s = (t1 - t0) - out.compile_s
 
 
 class _Section:
