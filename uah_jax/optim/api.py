@@ -308,14 +308,20 @@ def solve_many(
     chunk = None if chunk_size is None else int(chunk_size)
     if devices is None:
         return _solve_many_jit(keys, lower, upper, data, nums, chunk=chunk, **kw)
-    devs = _resolve_devices(devices)
     n = keys.shape[0]
-    pad = (-n) % len(devs)
-    if pad:
-        keys = jnp.concatenate([keys, jnp.broadcast_to(keys[-1:], (pad,))])
-    mesh = Mesh(np.asarray(devs), ("seeds",))
+    keys, mesh = _seed_mesh(keys, devices)
     out = _solve_sharded_jit(keys, lower, upper, data, nums, mesh=mesh, chunk=chunk, **kw)
     return jax.tree_util.tree_map(lambda a: a[:n], out)
+
+
+def _seed_mesh(keys, devices):
+    """``keys`` padded with copies of the last to a multiple of the device count, and
+    the one-axis ``("seeds",)`` mesh over the devices."""
+    devs = _resolve_devices(devices)
+    pad = (-keys.shape[0]) % len(devs)
+    if pad:
+        keys = jnp.concatenate([keys, jnp.broadcast_to(keys[-1:], (pad,))])
+    return keys, Mesh(np.asarray(devs), ("seeds",))
 
 
 @functools.partial(jax.jit, static_argnames=("fn", "static", "mesh"))
@@ -351,12 +357,8 @@ def map_seeds(fn: Callable, keys: Array, *args: Any, devices: Any = None, **stat
     """
     if devices is None:
         return fn(keys, *args, **static)
-    devs = _resolve_devices(devices)
     n = keys.shape[0]
-    pad = (-n) % len(devs)
-    if pad:
-        keys = jnp.concatenate([keys, jnp.broadcast_to(keys[-1:], (pad,))])
-    mesh = Mesh(np.asarray(devs), ("seeds",))
+    keys, mesh = _seed_mesh(keys, devices)
     out = _map_seeds_jit(keys, args, fn=fn, static=tuple(sorted(static.items())), mesh=mesh)
     return jax.tree_util.tree_map(lambda a: a[:n], out)
 

@@ -66,17 +66,9 @@ class GridField(NamedTuple):
         j0 = jnp.clip(jnp.floor(u).astype(jnp.int32), 0, w - 2)
         i0 = jnp.clip(jnp.floor(v).astype(jnp.int32), 0, h - 2)
         fu, fv = u - j0, v - i0
-        ns = 2 if s > 1 else 1
-        if s > 1:
-            ts = jnp.clip((t - self.t0) * self.inv_dt, 0.0, s - 1.0)
-            s0 = jnp.clip(jnp.floor(ts).astype(jnp.int32), 0, s - 2)
-            fs = ts - s0
-        else:
-            s0 = jnp.zeros_like(i0)
-            fs = jnp.zeros_like(fu)
+        ns, start, fs = _slices(self, t)
         tab = self.table.reshape((h, w, s * k * 2))
         blk = ns * k * 2
-        start = s0 * (k * 2)
 
         def corner(di, dj):
             # One contiguous read per corner: both slices, all K threats, (d, height);
@@ -92,6 +84,18 @@ class GridField(NamedTuple):
         val = top + fv_ * (bot - top)  # [P, K, 2]
         d = val[..., 0].T  # [K, P]: threats first, points minor (the cost's layout)
         return d * d, val[..., 1].T
+
+
+def _slices(field: GridField, t):
+    """``(ns, start [P], fs [P])``: slices read per point (2, or 1 for a one-slice
+    table), the offset of the first one in a node's ``S K 2`` run, and the time weight
+    (linear in time, clamped to the first and last slice)."""
+    _, _, s, k, _ = field.table.shape
+    if s == 1:
+        return 1, jnp.zeros(jnp.shape(t), jnp.int32), jnp.zeros(jnp.shape(t), jnp.float32)
+    ts = jnp.clip((t - field.t0) * field.inv_dt, 0.0, s - 1.0)
+    s0 = jnp.clip(jnp.floor(ts).astype(jnp.int32), 0, s - 2)
+    return 2, s0 * (k * 2), ts - s0
 
 
 # ---------------------------------------------------------------------------------------
@@ -167,16 +171,8 @@ def _sample_columns(field: GridField, cols: GridColumns, y, t):
     v = jnp.clip((y - field.y_min) * field.inv_cell, 0.0, h - 1.0)
     i0 = jnp.clip(jnp.floor(v).astype(jnp.int32), 0, h - 2)
     fv = v - i0
-    ns = 2 if s > 1 else 1
-    if s > 1:
-        ts = jnp.clip((t - field.t0) * field.inv_dt, 0.0, s - 1.0)
-        s0 = jnp.clip(jnp.floor(ts).astype(jnp.int32), 0, s - 2)
-        fs = ts - s0
-    else:
-        s0 = jnp.zeros_like(i0)
-        fs = jnp.zeros_like(fv)
+    ns, start, fs = _slices(field, t)
     blk = ns * k * 2
-    start = s0 * (k * 2)
     pts = jnp.arange(y.shape[0], dtype=jnp.int32)
 
     def row(di):
