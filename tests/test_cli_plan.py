@@ -6,6 +6,7 @@ import subprocess
 import sys
 import time
 
+import numpy as np
 import pytest
 
 from uah_jax.mission import Mission
@@ -74,13 +75,24 @@ def test_plan_bad_input_one_line_exit_2(tmp_path, case, match):
     assert not (tmp_path / "o" / "mission.json").exists()
 
 
+def _cli_with(tmp_path, patch: str, args):
+    """``uah-jax plan`` in a subprocess with ``patch`` (Python source) run first: the
+    tests use it to slow the flight's steps or to send the signal at a chosen moment, so
+    that they do not race the flight (steps take milliseconds)."""
+    code = ("import sys, os, signal, time\n" + patch +
+            "\nfrom uah_jax.cli import main\nsys.exit(main(sys.argv[1:]))\n")
+    return subprocess.Popen([sys.executable, "-c", code, "plan", *args],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+
+
 def test_ctrl_c_mid_flight_leaves_a_loadable_record(tmp_path):
-    # ~150 control steps, so the flight is still on when the signal arrives, however
-    # fast the steps are (the forecast refreshes are cheap)
+    # ~150 control steps, each slowed to 0.1 s by the progress line, so the flight is
+    # still on when the signal arrives
     sc = _scenario(tmp_path / "s.json", size_x=1000.0, cell=5.0)
     out = tmp_path / "out"
-    p = subprocess.Popen([sys.executable, "-m", "uah_jax.cli", "plan", sc, "--out", str(out),
-                          *FAST], stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    slow = ("import uah_jax.cli.plan as P\n_p = P._progress\n"
+            "P._progress = lambda *a: (_p(*a), time.sleep(0.1))")
+    p = _cli_with(tmp_path, slow, [sc, "--out", str(out), *FAST])
     os.set_blocking(p.stderr.fileno(), False)
     seen, t_end = b"", time.time() + 300
     while b"step    3" not in seen and time.time() < t_end and p.poll() is None:
@@ -91,10 +103,32 @@ def test_ctrl_c_mid_flight_leaves_a_loadable_record(tmp_path):
     p.send_signal(signal.SIGINT)
     out_s, err_s = p.communicate(timeout=120)
     assert p.returncode == 130, (out_s, err_s)
+    assert b"Traceback" not in err_s
     m = Mission.load(out)
     assert m.status == "interrupted"
     assert 3 <= len(m.track_t) and m.track_t[-1] < 996.0 / 200.0
     assert len(m.plans) >= 1
+
+
+def test_ctrl_c_while_the_record_is_finished_still_writes_it(tmp_path):
+    """The signal lands after the last step, while the driver computes the exposure (the
+    CI once sent it there): the record is still written, marked interrupted."""
+    sc = _scenario(tmp_path / "s.json")
+    out = tmp_path / "out"
+    late = ("import uah_jax.mission.driver as D\n_e = D.exposure_of\n"
+            "def late(m, _sent=[]):\n"
+            "    if not _sent:\n"
+            "        _sent.append(1); os.kill(os.getpid(), signal.SIGINT); time.sleep(0.5)\n"
+            "    return _e(m)\n"
+            "D.exposure_of = late")
+    p = _cli_with(tmp_path, late, [sc, "--out", str(out), *FAST])
+    out_s, err_s = p.communicate(timeout=300)
+    assert p.returncode == 130, (out_s, err_s)
+    assert b"Traceback" not in err_s
+    m = Mission.load(out)
+    assert m.status == "interrupted" and m.plans
+    assert np.isclose(m.track_xyz[-1, 0], 58.0)  # the whole flight was flown and kept
+    assert np.isfinite(m.exposure["time_h"])
 
 
 def test_plan_export_writes_a_qgroundcontrol_plan(tmp_path):

@@ -146,15 +146,24 @@ def run(args) -> int:
             warnings.simplefilter("always")
             mission = fly(key, scenario, strategy=args.strategy, planner=planner,
                           world_key=wk, progress=progress, **fly_options)
+        # until the record is saved, a Ctrl-C only marks the mission interrupted (the
+        # save is atomic, but an interrupted save would lose what was flown)
+        signal.signal(signal.SIGINT, lambda signum, frame: stop.append(signum))
+        if stop:
+            mission.status = "interrupted"
+        sys.stderr.write("\n")
+        for msg in dict.fromkeys(str(w.message) for w in caught):  # once each, in order
+            sys.stderr.write(f"note: {msg}\n")
+        try:
+            mission.save(out)
+        except OSError as e:
+            raise CliError(f"cannot write the mission record to {out!r}: "
+                           f"{e.strerror or e}") from None
+        if stop and mission.status != "interrupted":
+            mission.status = "interrupted"
+            mission.save(out)
     finally:
         signal.signal(signal.SIGINT, previous)
-    sys.stderr.write("\n")
-    for msg in dict.fromkeys(str(w.message) for w in caught):  # once each, in order
-        sys.stderr.write(f"note: {msg}\n")
-    try:
-        mission.save(out)
-    except OSError as e:
-        raise CliError(f"cannot write the mission record to {out!r}: {e.strerror or e}") from None
     if args.export:
         try:
             written = uah_jax.export(mission, args.export, scenario=scenario)

@@ -259,7 +259,8 @@ def fly(key, scenario: Scenario, *, strategy: str = "replan", world_key=None,
 
     Returns:
         The :class:`~uah_jax.mission.Mission`. A ``KeyboardInterrupt`` during the flight
-        ends it early with ``status="interrupted"`` and the record of what was flown.
+        ends it early with ``status="interrupted"`` and the record of what was flown
+        (one that lands while the record is being finished marks it interrupted too).
 
     Raises:
         ValueError: an unknown strategy or a bad option.
@@ -520,7 +521,16 @@ def fly(key, scenario: Scenario, *, strategy: str = "replan", world_key=None,
     mission.threat_xy = np.swapaxes(np.asarray(threat_xy[:n], np.float64), 0, 1)
     mission.observed_xy = np.swapaxes(np.asarray(observed_xy[:n], np.float64), 0, 1)
     mission.track_t, mission.track_xyz = mission.track_t[:n], mission.track_xyz[:n]
-    mission.exposure = exposure_of(mission)
+    # a Ctrl-C that lands after the loop (the flight may be over by then) must not lose
+    # the record: finish it anyway and mark it interrupted, as one inside the loop would
+    for _attempt in range(3):
+        try:
+            mission.exposure = exposure_of(mission)
+            break
+        except KeyboardInterrupt:
+            mission.status = "interrupted"
+    else:  # a fourth Ctrl-C: the user insists
+        mission.exposure = exposure_of(mission)
     tm["total"] = time.perf_counter() - t_start
     mission.timings = tm
     return mission
