@@ -251,11 +251,59 @@ def test_registry_options_derive_from_config_and_params_fields():
 
     for name, algo in optim.ALGORITHMS.items():
         fields = {f.name for f in dataclasses.fields(algo.config)} - {"variant"}
-        fields |= set(algo.params._fields)
+        fields |= set(algo.params._fields) - {"anchored"}
         assert fields <= set(algo.options), name
+        assert "variant" not in algo.options and "anchored" not in algo.options, name
         assert ("refine_steps" in algo.options) == name.endswith("+refine")
     assert "tau1" in optim.ALGORITHMS["cts-abc"].options
     assert "tau1" not in optim.ALGORITHMS["abc"].options
+
+
+def test_both_cts_readings_run_one_compiled_program(key):
+    """``cts-abc`` and ``cts-abc-anchored`` at the same sizes share one compiled program
+    (the reading is traced data), and each equals a direct run of ``cts_abc.run`` with
+    its reading fixed statically (a separately compiled program: equal up to rounding)."""
+    import chex
+
+    from uah_jax.optim import cts_abc
+
+    chex.clear_trace_counter()
+    counter = {"n": 0}
+    sphere = _fresh_sphere(counter)
+    out = {n: optim.solve(n, key, sphere, LOWER, UPPER, data=SHIFT, colony_size=SN,
+                          max_iter=ITERS) for n in ("cts-abc", "cts-abc-anchored")}
+    first = counter["n"]
+    counter["n"] = 0
+    again = optim.solve("cts-abc", key, sphere, LOWER, UPPER, data=SHIFT, colony_size=SN,
+                        max_iter=ITERS)
+    assert counter["n"] <= 1  # at most the eager shape check: no new trace
+    np.testing.assert_array_equal(np.asarray(again.history), np.asarray(out["cts-abc"].history))
+    assert first > 0
+    for name, variant in (("cts-abc", "paper"), ("cts-abc-anchored", "anchored")):
+        state, _ = jax.jit(lambda k, v=variant: cts_abc.run(
+            k, testfns.sphere, LOWER, UPPER, SHIFT,
+            cts_abc.CTSConfig(colony_size=SN, max_iter=ITERS, variant=v)))(key)
+        np.testing.assert_allclose(float(out[name].best_f), float(state.best_f), rtol=1e-5,
+                                   atol=1e-7)
+    assert float(out["cts-abc"].best_f) != float(out["cts-abc-anchored"].best_f)
+
+
+def test_the_traced_reading_is_a_boolean_and_not_an_entry_option(key):
+    import dataclasses
+
+    from uah_jax.optim import cts_abc
+
+    with pytest.raises(TypeError, match="`anchored` must be None or a boolean scalar"):
+        cts_abc.CTSParams(anchored=1.0).checked()
+    with pytest.raises(TypeError, match=r"unknown option\(s\) \['anchored'\]"):
+        optim.solve("cts-abc", key, testfns.sphere, LOWER, UPPER, data=SHIFT, anchored=True)
+    # the params' own switch wins over the config's reading
+    cfg = cts_abc.CTSConfig(colony_size=SN, max_iter=ITERS, variant="paper")
+    a, _ = cts_abc.run(key, testfns.sphere, LOWER, UPPER, SHIFT, cfg,
+                       cts_abc.CTSParams(anchored=True))
+    b, _ = cts_abc.run(key, testfns.sphere, LOWER, UPPER, SHIFT,
+                       dataclasses.replace(cfg, variant="anchored"))
+    np.testing.assert_allclose(float(a.best_f), float(b.best_f), rtol=1e-5, atol=1e-7)
 
 
 def test_configs_validate_themselves():

@@ -51,18 +51,30 @@ def test_abc_random_moves_change_at_most_one_coordinate(key):
     assert np.all(np.sum(v != np.asarray(x), axis=1) <= 1)
 
 
-@pytest.mark.parametrize("variant", ["paper", "anchored"])
+# each reading static (a string) and traced (a boolean array, True = anchored)
+READINGS = ["paper", "anchored", False, True]
+
+
+def _is_paper(variant):
+    return variant in ("paper", False)
+
+
+def _as_variant(variant):
+    return variant if isinstance(variant, str) else jnp.asarray(variant)
+
+
+@pytest.mark.parametrize("variant", READINGS)
 @pytest.mark.parametrize("omega", [0.0, 0.3, 1.0])
 def test_leader_move_eq41(variant, omega):
     xb, xk = X[4], X[2]
     phi = np.array([0.2, -0.7, 0.9], np.float32)
     got = np.asarray(cts_abc.leader_move(jnp.asarray(xb), jnp.asarray(xk), jnp.asarray(phi),
-                                         omega, variant))
-    anchor = omega * xb if variant == "paper" else xb
+                                         omega, _as_variant(variant)))
+    anchor = omega * xb if _is_paper(variant) else xb
     np.testing.assert_allclose(got, anchor + phi * (1 - omega) * (xb - xk), rtol=1e-6, atol=1e-7)
 
 
-@pytest.mark.parametrize("variant", ["paper", "anchored"])
+@pytest.mark.parametrize("variant", READINGS)
 @pytest.mark.parametrize("omega", [0.0, 0.4, 1.0])
 def test_member_move_eq43(variant, omega):
     xi, xb, x1, x2 = X[0], X[4], X[1], X[3]
@@ -70,8 +82,8 @@ def test_member_move_eq43(variant, omega):
     p2 = np.array([-0.6, 0.8, 0.2], np.float32)
     t1, t2 = 0.7, 0.4
     got = np.asarray(cts_abc.member_move(*map(jnp.asarray, (xi, xb, x1, x2, p1, p2)), omega,
-                                         t1, t2, variant))
-    if variant == "paper":
+                                         t1, t2, _as_variant(variant)))
+    if _is_paper(variant):
         expect = (1 - omega) * xi + omega * (t1 * p1 * (xb - xi) + t2 * p2 * (x1 - x2))
     else:
         expect = xi + omega * t1 * p1 * (xb - xi) + (1 - omega) * t2 * p2 * (x1 - x2)
@@ -106,6 +118,16 @@ def test_scout_weights_anchored():
     np.testing.assert_allclose(w.sum(axis=1), 1.0, rtol=1e-6)
     assert np.all(w >= 0)
     np.testing.assert_allclose(w[2], [0, 0, 0, 1], atol=1e-6)
+
+
+def test_scout_weights_with_a_traced_reading_equal_the_static_ones():
+    """A boolean array (here vmapped over both values in one program) selects a reading."""
+    fit = jnp.asarray([[0.1, 0.5, 0.2, 0.9], [0.3, 0.3, 0.3, 0.3]], jnp.float32)
+    both = jax.vmap(lambda a: cts_abc.scout_weights(fit, a))(jnp.asarray([False, True]))
+    np.testing.assert_allclose(np.asarray(both[0]),
+                               np.asarray(cts_abc.scout_weights(fit, "paper")), rtol=1e-6)
+    np.testing.assert_allclose(np.asarray(both[1]),
+                               np.asarray(cts_abc.scout_weights(fit, "anchored")), rtol=1e-6)
 
 
 def test_transition_eq48_and_scout_move_eq49():

@@ -130,8 +130,9 @@ def _split_options(name: str, options: dict, lower: Array, data: Any):
         # is traced; only the scan length it implies (without max_iter) is static.
         budget = max_evals - refine_steps
     cfg_kw["max_iter"] = n_iter_for(sn, max_iter, budget)
-    config = algo.config(**cfg_kw, **dict(algo.fixed))
-    params = algo.params(**prm_kw).checked(lower.dtype)
+    config, params = algo.shared(algo.config(**cfg_kw, **dict(algo.fixed)),
+                                 algo.params(**prm_kw))
+    params = params.checked(lower.dtype)
     rtol = check_number("rtol", opts.pop("rtol", 1e-3), 0.0)
     atol = check_number("atol", opts.pop("atol", 1e-12), 0.0)
     init = opts.pop("init", None)

@@ -10,7 +10,9 @@ forms the transition individual ``x_vir = sum_k zeta_k x_k`` (eq. 48) and restar
 ``x_vir + phi (x_best' - x_vir)`` (eq. 49), ``x_best'`` being the best source other
 than itself. New sources are clipped to the box.
 
-Two readings (docs/model.md, optimisers), switch ``variant``:
+Two readings (docs/model.md, optimisers), switch ``variant`` (static), or
+``CTSParams.anchored`` (traced: both readings then share one compiled program, which is
+how :func:`uah_jax.optim.solve` runs the ``cts-abc`` and ``cts-abc-anchored`` entries):
 
 * ``"paper"`` — eqs. 41, 43, 47, 48 exactly as printed::
 
@@ -93,31 +95,52 @@ class CTSParams(NamedTuple):
     Attributes:
         limit: abandonment threshold (eq. 45; Table 4: 5), an integer >= 0.
         tau1, tau2: learning factors of eq. 43 (Table 4: 0.7 / 0.4).
+        anchored: ``None`` (the default: ``CTSConfig.variant`` chooses the reading at
+            trace time) or a boolean (may be traced) choosing the anchored reading
+            (``True``) or the printed one (``False``); it overrides ``variant``. Traced,
+            one compiled program runs both readings (each move is computed both ways
+            and selected: elementwise work, small next to the objective's).
     """
 
     limit: Any = 5
     tau1: Any = 0.7
     tau2: Any = 0.4
+    anchored: Any = None
 
     def checked(self, dtype: Any = jnp.float32) -> CTSParams:
         """Validated (concrete values only) and cast to arrays (``tau`` in ``dtype``)."""
         check_number("limit", self.limit, 0, integer=True)
         check_number("tau1", self.tau1)
         check_number("tau2", self.tau2)
+        anchored = self.anchored
+        if anchored is not None:
+            anchored = jnp.asarray(anchored)
+            if anchored.dtype != jnp.bool_ or anchored.ndim:
+                raise TypeError(f"`anchored` must be None or a boolean scalar, got "
+                                f"{anchored.dtype} of shape {anchored.shape}")
         return CTSParams(jnp.asarray(self.limit).astype(jnp.int32),
                          jnp.asarray(self.tau1).astype(dtype),
-                         jnp.asarray(self.tau2).astype(dtype))
+                         jnp.asarray(self.tau2).astype(dtype), anchored)
+
+
+def _reading(variant: Any, paper: Callable, anchored: Callable) -> Array:
+    """``variant``: ``"paper"`` / ``"anchored"`` (static: that branch only) or a boolean
+    array (traced: both branches, selected elementwise; ``True`` is anchored)."""
+    if isinstance(variant, str):
+        return paper() if variant == "paper" else anchored()
+    return jnp.where(variant, anchored(), paper())
 
 
 # ------------------------------------------------------------------- the moves (pure)
 
 
-def leader_move(x_best: Array, x_k: Array, phi: Array, omega: Array, variant: str) -> Array:
-    """Eq. 41 (``"paper"``) or its anchored reading. Shapes broadcast (``[D]`` or ``[N, D]``)."""
+def leader_move(x_best: Array, x_k: Array, phi: Array, omega: Array, variant: Any) -> Array:
+    """Eq. 41 (``"paper"``) or its anchored reading. Shapes broadcast (``[D]`` or ``[N, D]``).
+
+    ``variant``: ``"paper"``, ``"anchored"`` or a (traced) boolean, ``True`` = anchored.
+    """
     step = phi * (1.0 - omega) * (x_best - x_k)
-    if variant == "paper":
-        return omega * x_best + step
-    return x_best + step
+    return _reading(variant, lambda: omega * x_best + step, lambda: x_best + step)
 
 
 def member_move(
@@ -130,33 +153,35 @@ def member_move(
     omega: Array,
     tau1: Array | float,
     tau2: Array | float,
-    variant: str,
+    variant: Any,
 ) -> Array:
-    """Eq. 43 (``"paper"``) or its anchored reading; ``phi1``/``phi2`` per dimension."""
+    """Eq. 43 (``"paper"``) or its anchored reading; ``phi1``/``phi2`` per dimension
+    (``variant`` as in :func:`leader_move`)."""
     guide = tau1 * phi1 * (x_best - x_i)
     diff = tau2 * phi2 * (x_r1 - x_r2)
-    if variant == "paper":
-        return (1.0 - omega) * x_i + omega * (guide + diff)
-    return x_i + omega * guide + (1.0 - omega) * diff
+    return _reading(variant, lambda: (1.0 - omega) * x_i + omega * (guide + diff),
+                    lambda: x_i + omega * guide + (1.0 - omega) * diff)
 
 
-def scout_weights(fit_cases: Array, variant: str) -> Array:
+def scout_weights(fit_cases: Array, variant: Any) -> Array:
     """Eq. 47 learning weights over the last axis (``[..., m]``), guarded for sigma = 0.
 
     ``"paper"``: z-scores ``(fit - mu) / sigma`` (population std), 0 where sigma = 0.
     ``"anchored"``: z-scores shifted to be non-negative and normalised to sum 1; uniform
-    ``1/m`` where they are all equal.
+    ``1/m`` where they are all equal. ``variant`` as in :func:`leader_move`.
     """
     mu = jnp.mean(fit_cases, axis=-1, keepdims=True)
     sigma = jnp.std(fit_cases, axis=-1, keepdims=True)
     ok = sigma > 0
     z = jnp.where(ok, (fit_cases - mu) / jnp.where(ok, sigma, 1.0), 0.0)
-    if variant == "paper":
-        return z
-    w = z - jnp.min(z, axis=-1, keepdims=True)
-    s = jnp.sum(w, axis=-1, keepdims=True)
-    m = fit_cases.shape[-1]
-    return jnp.where(s > 0, w / jnp.where(s > 0, s, 1.0), 1.0 / m)
+
+    def anchored():
+        w = z - jnp.min(z, axis=-1, keepdims=True)
+        s = jnp.sum(w, axis=-1, keepdims=True)
+        m = fit_cases.shape[-1]
+        return jnp.where(s > 0, w / jnp.where(s > 0, s, 1.0), 1.0 / m)
+
+    return _reading(variant, lambda: z, anchored)
 
 
 def transition(weights: Array, x_cases: Array) -> Array:
@@ -210,10 +235,27 @@ def _propose(bits: colony.Bits, x: Array, src: Array, leader: Array, omega: Arra
     r1 = bits.randint((n,), sn)
     r2 = bits.other(r1, sn)
     x_best = x[leader]
-    lead = leader_move(x_best[None, :], x[k], phi1, omega, config.variant)
+    variant = _variant(config, params)
+    lead = leader_move(x_best[None, :], x[k], phi1, omega, variant)
     memb = member_move(x[src], x_best[None, :], x[r1], x[r2], phi1, phi2, omega,
-                       params.tau1, params.tau2, config.variant)
+                       params.tau1, params.tau2, variant)
     return jnp.where((src == leader)[:, None], lead, memb)
+
+
+def _variant(config: CTSConfig, params: CTSParams) -> Any:
+    """The reading: ``params.anchored`` (a boolean array) when set, else ``config.variant``."""
+    return config.variant if params.anchored is None else params.anchored
+
+
+def share_readings(config: CTSConfig, params: CTSParams) -> tuple[CTSConfig, CTSParams]:
+    """The same run with the reading moved from the static config into the traced params
+    (``anchored``), so both readings map to one compiled program; a set ``anchored`` is
+    kept. The result equals the static reading's up to float rounding (the compiled
+    programs differ, so XLA may fuse the arithmetic differently)."""
+    if params.anchored is not None:
+        return config, params
+    return (dataclasses.replace(config, variant="paper"),
+            params._replace(anchored=config.variant == "anchored"))
 
 
 def n_bits(sn: int, d: int, m: int) -> int:
@@ -259,7 +301,7 @@ def step(
 
     # Scout phase (eqs. 45-49): m distinct learning cases other than itself.
     cases = learning_cases(bits, sn, config.m)  # [SN, m]
-    w = scout_weights(colony.fitness(state.f)[cases], config.variant)
+    w = scout_weights(colony.fitness(state.f)[cases], _variant(config, params))
     x_vir = transition(w, state.x[cases])
     _, other = best_other(state.f)
     phi = bits.uniform((sn, d), dtype, -1.0, 1.0)

@@ -65,7 +65,18 @@ class Algorithm:
 
     @property
     def param_options(self) -> tuple[str, ...]:
-        return tuple(self.params._fields)
+        # an entry that fixes the reading does not take CTSParams.anchored from the user
+        hidden = ("anchored",) if self.variant is not None else ()
+        return tuple(f for f in self.params._fields if f not in hidden)
+
+    def shared(self, config: Any, params: Any) -> tuple[Any, Any]:
+        """``(config, params)`` with the fixed reading moved into the traced params
+        (:func:`~uah_jax.optim.cts_abc.share_readings`), so ``cts-abc`` and
+        ``cts-abc-anchored`` (with the same sizes) run one compiled program; other
+        entries unchanged."""
+        if self.variant is None:
+            return config, params
+        return cts_abc.share_readings(config, params)
 
     @property
     def options(self) -> tuple[str, ...]:
