@@ -20,7 +20,7 @@ def sphere():
 
 
 def _np_sphere(problem, x):
-    return ((np.asarray(x, np.float64) - np.asarray(problem.data, np.float64)) ** 2).sum(-1)
+    return ((np.asarray(x, np.float64) - np.asarray(problem.data.shift, np.float64)) ** 2).sum(-1)
 
 
 def _random_search(problem, n, reps=200):

@@ -9,6 +9,8 @@ the origin and off the box centre.
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import jax
 import jax.numpy as jnp
 
@@ -59,6 +61,34 @@ FUNCTIONS = {
     "griewank": griewank,
     "ackley": ackley,
 }
+
+
+
+class Indexed(NamedTuple):
+    """The data of :func:`indexed`: which function (its position in :data:`FUNCTIONS`) and
+    its shift. Both are traced, so one compiled program serves every function."""
+
+    index: Array  # int32 [], position in FUNCTIONS
+    shift: Array  # [D]
+
+
+_BRANCHES = tuple(FUNCTIONS.values())
+
+
+def indexed(x: Array, data: Indexed) -> Array:
+    """The function ``data.index`` of :data:`FUNCTIONS` at ``x`` shifted by ``data.shift``
+    (``lax.switch``; the index is unbatched under ``vmap`` over candidates and seeds, so
+    only the chosen function runs). A study runs all five functions with one compiled
+    program per optimiser this way instead of five."""
+    return jax.lax.switch(data.index, _BRANCHES, x, data.shift)
+
+
+def as_indexed(name: str, shift: Array) -> Indexed:
+    """:class:`Indexed` data for the function called ``name`` with ``shift``."""
+    if name not in FUNCTIONS:
+        raise ValueError(f"unknown test function {name!r}; known: {list(FUNCTIONS)}")
+    return Indexed(jnp.asarray(list(FUNCTIONS).index(name), jnp.int32), jnp.asarray(shift))
+
 
 # Usual symmetric boxes [-b, b].
 BOXES = {

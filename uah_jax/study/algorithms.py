@@ -411,7 +411,7 @@ def _run_pygmo(problem, keys: Sequence, evals) -> Batch:
     from uah_jax.optim import converged_at, n_iter_for
 
     fn = _np_functions()[problem.name]
-    shift = np.asarray(problem.data, np.float64)
+    shift = np.asarray(problem.data.shift, np.float64)
     lo, hi = np.asarray(problem.lower, np.float64), np.asarray(problem.upper, np.float64)
     mid = 0.5 * (lo + hi)
     want = float(problem.objective(jnp.asarray(mid, jnp.float32), problem.data))

@@ -41,7 +41,8 @@ class StudyProblem(NamedTuple):
         name: its name in tables and file names.
         objective: ``objective(x [D], data) -> []`` (module-level: a static jit argument).
         lower, upper: ``[D]`` box.
-        data: the objective's traced data (a :class:`~uah_jax.Problem`, or a shift).
+        data: the objective's traced data (a :class:`~uah_jax.Problem`, or for a test
+            function a :class:`uah_jax.testfns.Indexed`: which function, and its shift).
         smooth: ``smooth(x, data, temperature)`` surrogate for ``+refine`` entries, or
             ``None`` (refinement then descends the objective itself).
         problem: the path :class:`~uah_jax.Problem` (``None`` for test functions).
@@ -90,8 +91,10 @@ def get_problem(name: str, *, n_waypoints: int = 20, dim: int = 30,
         lo, hi = testfns.box(name, dim)
         shift = testfns.default_shift(name, dim) if shifted else (
             jnp.ones(dim) if name == "rosenbrock" else jnp.zeros(dim))
-        fn = testfns.FUNCTIONS[name]
-        return StudyProblem(name, fn, lo, hi, shift, None, optimum=0.0)
+        # one objective for all five (the function's index is data): each optimiser
+        # compiles once for the five functions
+        return StudyProblem(name, testfns.indexed, lo, hi, testfns.as_indexed(name, shift),
+                            None, optimum=0.0)
     if name in MAP_PROBLEMS or name.endswith(".json"):
         base = name.removesuffix("-forecast")
         if base in uah_jax.scenarios.PRESETS:
