@@ -1,10 +1,15 @@
-"""Exact path-cost throughput with static threat fields (issue: foundation).
+"""Exact path-cost throughput with static threat fields (issue: foundation), and with an
+exact forecast field, with and without its column form (``Problem.columns``).
 
 For Map 1 and Map 2 (n = 20, default segment sampling) measures evaluations per second of
 ``uah_jax.path_cost``: one jitted call, ``vmap`` over 50 paths, ``vmap`` over 100 × 50
 paths; the compile time; XLA's cost analysis per evaluation (flops, transcendentals,
 bytes); and the same computation as a straightforward NumPy loop over paths (each path
-vectorised over its points), in the same run. Prints a table, writes JSON.
+vectorised over its points), in the same run. Then, for the study's ``map1-forecast`` and
+``map2-forecast`` problems (the exact forecast field of ``forecast(key(0), scenario)``),
+the cost of 2000 paths with the column form (the default) and without
+(``make_problem(columns=False)``: four-corner table reads), alternating in one run, and
+their largest difference. Prints tables, writes JSON.
 
     python benchmarks/bench_cost.py [--repeats 7] [--quick] [--out FILE.json]
 """
@@ -115,6 +120,33 @@ def bench_map(name, repeats, quick):
                 points_per_path=20 + 21 * problem.segment_samples, threats=len(scenario.threats))
 
 
+def bench_forecast(name, repeats, paths=2000):
+    """Cost of ``paths`` random paths on the exact forecast field of ``name``: the column
+    form against the four-corner reads, timed in alternation."""
+    scenario = uah_jax.scenarios.get(name)
+    field = uah_jax.forecast(jax.random.key(0), scenario).field()
+    problems = {mode: uah_jax.make_problem(scenario, field=field, n_waypoints=20,
+                                           columns=(mode == "columns"))
+                for mode in ("columns", "corners")}
+    p = problems["columns"]
+    lo, hi = np.asarray(p.lower), np.asarray(p.upper)
+    pop = jnp.asarray(lo + np.random.default_rng(0).uniform(size=(paths, lo.size)) * (hi - lo),
+                      jnp.float32)
+    many = jax.jit(jax.vmap(uah_jax.path_cost, in_axes=(None, 0)))
+    out = {mode: np.asarray(many(pr, pop)) for mode, pr in problems.items()}  # compiles
+    secs = {mode: [] for mode in problems}
+    for _ in range(repeats):  # alternate, so both see the same machine load
+        for mode, pr in problems.items():
+            t, _ = _time(lambda pr=pr: many(pr, pop).block_until_ready(), 1)
+            secs[mode].append(t)
+    med = {mode: float(np.median(v)) for mode, v in secs.items()}
+    rel = float(np.max(np.abs(out["columns"] - out["corners"]) / np.abs(out["corners"])))
+    table = field.table
+    return dict(paths=paths, table_shape=list(table.shape), table_dtype=str(table.dtype),
+                seconds=med, evals_per_s={m: paths / t for m, t in med.items()},
+                speedup=med["corners"] / med["columns"], max_rel_difference=rel)
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--repeats", type=int, default=7)
@@ -140,6 +172,16 @@ def main():
                   f"{row['evals_per_s']:>14,.0f}")
         print(f"  batched / NumPy loop: {r['speedup_vs_numpy']:.0f}x "
               f"(NumPy agrees to {r['numpy_agreement_max_rel']:.1e} relative)")
+    results["forecast"] = {}
+    for name in ("map1", "map2"):
+        results["forecast"][name] = r = bench_forecast(name, repeats)
+        print(f"\n{name}-forecast: table {r['table_shape']} {r['table_dtype']}, "
+              f"{r['paths']} paths")
+        print(f"  {'reads':<16}{'median s':>12}{'evals/s':>14}")
+        for mode in ("columns", "corners"):
+            print(f"  {mode:<16}{r['seconds'][mode]:>12.3f}{r['evals_per_s'][mode]:>14,.0f}")
+        print(f"  columns / corners: {r['speedup']:.2f}x faster (costs agree to "
+              f"{r['max_rel_difference']:.1e} relative)")
     write_json(args.out, results)
     print(f"\nwrote {args.out}")
 

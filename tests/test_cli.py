@@ -170,3 +170,26 @@ def test_forecast_runs_once_and_writes_three_pngs(tmp_path, capsys, monkeypatch)
         assert re.search(rf"^{k + 1}: {kind}\s+\d+\s+\d+\s+[\d.]+$", out, re.M)
     names = sorted(p.name for p in tmp_path.iterdir())
     assert names == ["map1_diffusion.png", "map1_tracks.png", "map1_zones.png"]
+
+
+def test_show_reports_every_no_fly_zone_after_the_threats(tmp_path, capsys):
+    """The assessment's closest approaches run over threats then zones; ``show`` prints
+    both (it used to stop at the threats). The straight line crosses the square zone."""
+    from uah_jax.scenario import NoFlyZone, Scenario, TerrainSpec, Threat
+
+    square = ((40.0, 30.0), (60.0, 30.0), (60.0, 70.0), (40.0, 70.0), (40.0, 30.0))
+    sc = Scenario("zoned", bounds=(0, 100, 0, 100, 0, 1000), start=(5, 50, 100),
+                  target=(95, 50, 100), cell_km=2.0, terrain=TerrainSpec(style="flat"),
+                  threats=(Threat("radar", 50.0, 95.0, radius_km=10.0),),
+                  zones=(NoFlyZone(polygons=((square,),), name="blk", margin_km=2.0),))
+    path = tmp_path / "zoned.json"
+    sc.to_json(path)
+    assert cli.main(["show", str(path), "--out", str(tmp_path / "o"), "--n", "5"]) == 0
+    out = capsys.readouterr().out
+    threat = re.search(r"radar\s+at \(50, 95\) km: closest approach \+([\d.]+) km", out)
+    assert threat and float(threat.group(1)) == pytest.approx(45.0 - 10.0, abs=0.6)
+    zone = re.search(r"zone blk\s+\(gun\): closest approach (-[\d.]+) km from its margin, "
+                     r"(\d+) points inside", out)
+    assert zone, out
+    assert float(zone.group(1)) == pytest.approx(-2.0, abs=1e-3)  # inside: d_b = 0, minus R
+    assert int(zone.group(2)) > 0

@@ -50,6 +50,7 @@ def test_tiny_study_writes_every_file_and_row(tiny):
         assert (r["success_rate"] != "") == (r["problem"] == "map1")
     md = (out / "summary.md").read_text()
     assert "### sphere" in md and "### map1" in md and "| abc |" in md
+    assert "### CTS-ABC against ABC" in md and "| sphere | " in md and "| map1 | " in md
     assert not list(out.rglob("*.tmp")), "temporary files left behind"
 
 
@@ -243,3 +244,29 @@ def test_bench_auto_devices_gives_one_cpu_device_per_core_unless_told(flags):
     want = 3 if flags else d["cores"]
     assert d["n"] == want
     assert d["got"] == ("all" if want > 1 else None)
+
+
+def test_claim_table_reads_the_holm_verdicts_against_abc():
+    """A hand-made result: better / worse / tie at 5 % after Holm, and a missing pair."""
+    from types import SimpleNamespace
+
+    from uah_jax.study.report import claim_table
+
+    def cell(median):
+        return SimpleNamespace(summary=dict(median=median))
+
+    def pair(b, q, better):
+        return dict(a="abc", b=b, mw_p_holm=q, better=better)
+
+    res = SimpleNamespace(
+        cells={"f": {"abc": cell(10.0), "cts-abc": cell(20.0), "cts-abc-anchored": cell(5.0)},
+               "g": {"abc": cell(1.0), "cts-abc": cell(1.5)},
+               "h": {"cts-abc": cell(1.0)}},  # no abc: no row
+        pairwise={"f": [pair("cts-abc", 1e-3, "abc"), pair("cts-abc-anchored", 0.01,
+                                                             "cts-abc-anchored")],
+                  "g": [pair("cts-abc", 0.2, "abc")]})
+    rows = [r for r in claim_table(res).splitlines() if r.startswith("| f") or
+            r.startswith("| g") or r.startswith("| h")]
+    assert rows == ["| f | 10 | 20 | 5 | worse (p = 0.001) | **better** (p = 0.01) |",
+                    "| g | 1 | 1.5 | – | tie (p = 0.2) | – |"]
+    assert claim_table(SimpleNamespace(cells={"h": {"abc": cell(1.0)}}, pairwise={})) == ""

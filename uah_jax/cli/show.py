@@ -68,9 +68,15 @@ def run(args) -> int:
     print(f"assessment: {verdict} (feasible: {bool(a.feasible)}, clear of every R_max: "
           f"{bool(a.clear)}; yaw/pitch/collision violations: {int(a.yaw_violations)}/"
           f"{int(a.pitch_violations)}/{int(a.collisions)} points)")
-    for t, gap, hits in zip(scenario.threats, np.asarray(a.closest), np.asarray(a.intrusions)):
+    closest, hits = np.asarray(a.closest), np.asarray(a.intrusions)
+    for t, gap, n in zip(scenario.threats, closest, hits):
         print(f"  {t.kind:<8} at ({t.x:g}, {t.y:g}) km: closest approach "
-              f"{gap:+.1f} km from R_max {t.radius_km:g} km, {int(hits)} points inside")
+              f"{gap:+.1f} km from R_max {t.radius_km:g} km, {int(n)} points inside")
+    nz = len(scenario.zones)  # the no-fly zones come after the threats' slots
+    for i, (z, gap, n) in enumerate(zip(scenario.zones, closest[len(closest) - nz:],
+                                        hits[len(hits) - nz:])):
+        print(f"  zone {z.name or i!s:<4} ({z.kind}): closest approach {gap:+.1f} km from "
+              f"its margin, {int(n)} points inside")
     waypoints = np.asarray(uah_jax.decode(problem, E))
     fig = plot_scenario(scenario, paths=[waypoints], labels=["straight S→T line"])
     path = write_png(fig, os.path.join(args.out, f"{scenario.name}_show.png"))

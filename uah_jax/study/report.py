@@ -2,10 +2,12 @@
 
 Files (all written atomically):
 
-* ``summary.md`` — per problem, one row per algorithm: success rate (paths), median
-  [IQR], mean ± std, best, worst, gap of the median to the best-known J, iterations to
-  converge, evaluations and gradient calls, time per seed, and wins / losses in the
-  Holm-corrected Mann-Whitney tests; then the skipped cells with their reasons;
+* ``summary.md`` — the paper's claim first (:func:`claim_table`: ``abc`` against both
+  CTS-ABC readings per problem), then per problem, one row per algorithm: success rate
+  (paths), median [IQR], mean ± std, best, worst, gap of the median to the best-known J,
+  iterations to converge, evaluations and gradient calls, time per seed, and wins /
+  losses in the Holm-corrected Mann-Whitney tests; then the skipped cells with their
+  reasons;
 * ``summary.csv`` — the same rows, every column; ``pairwise.csv`` — every pairwise test;
 * ``results.json`` — settings, machine, summaries, pairwise tests, skipped cells;
 * ``convergence_<problem>.png``, ``finals.png``, ``success.png``, ``paths_<problem>.png``.
@@ -43,6 +45,41 @@ def _wins(pairwise_rows, algo) -> tuple[int, int]:
     return w, lose
 
 
+#: The entries the paper's claim is about, against ``abc``.
+CLAIM = ("cts-abc", "cts-abc-anchored")
+
+
+def claim_table(result, alpha: float = 0.05) -> str:
+    """The paper's claim "CTS-ABC beats ABC" as a markdown table: per problem the median
+    final objective of ``abc`` and each CTS-ABC reading, and the Holm-corrected
+    Mann–Whitney verdict against ``abc`` ("better" / "worse" at ``alpha``, else "tie");
+    ``""`` when the study has no ``abc`` with a CTS-ABC entry beside it."""
+    rows = []
+    for problem, cells in result.cells.items():
+        there = [a for a in CLAIM if a in cells]
+        if "abc" not in cells or not there:
+            continue
+        pair = {frozenset((r["a"], r["b"])): r for r in result.pairwise.get(problem, [])}
+        verdicts = []
+        for a in CLAIM:
+            r = pair.get(frozenset(("abc", a)))
+            if r is None or r.get("mw_p_holm") is None:
+                verdicts.append("–")
+                continue
+            q = float(r["mw_p_holm"])
+            word = ("tie" if q >= alpha or r["better"] is None
+                    else "**better**" if r["better"] == a else "worse")
+            verdicts.append(f"{word} (p = {q:.2g})")
+        meds = [_fmt(cells[a].summary["median"]) if a in cells else "–"
+                for a in ("abc",) + CLAIM]
+        rows.append(f"| {problem} | " + " | ".join(meds + verdicts) + " |")
+    if not rows:
+        return ""
+    head = ("| problem | abc | cts-abc (printed) | cts-abc-anchored | printed vs abc (Holm p) "
+            "| anchored vs abc (Holm p) |\n|---|---:|---:|---:|---|---|")
+    return head + "\n" + "\n".join(rows) + "\n"
+
+
 def markdown(result, settings: dict | None = None, machine_info: dict | None = None) -> str:
     """The study's summary as markdown (see the module docstring)."""
     lines = []
@@ -54,6 +91,10 @@ def markdown(result, settings: dict | None = None, machine_info: dict | None = N
     if machine_info:
         lines.append(f"Machine: {machine_info['platform']}, {machine_info['cpus']} CPUs, "
                      f"JAX {machine_info['jax']}, devices {machine_info['devices']}.")
+    claim = claim_table(result)
+    if claim:
+        lines += ["", "### CTS-ABC against ABC (median final objective; Holm-corrected "
+                  "Mann–Whitney U, 5 %)", "", claim.rstrip("\n")]
     for problem, cells in result.cells.items():
         pair = result.pairwise.get(problem, [])
         is_path = any("success_rate" in c.summary for c in cells.values())
