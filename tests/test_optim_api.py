@@ -116,8 +116,12 @@ def test_max_evals_sets_scan_length(name, key):
         cfg["refine_steps"] = STEPS
     r = optim.solve(name, key, counted_sphere, LOWER, UPPER, data=SHIFT, **cfg)
     assert int(r.n_evals) == budget
-    # ceil((budget - refine - SN) / (2 SN)) iterations: the fewest that can spend it.
-    assert r.info.n_evals.shape == (-(-(budget - refine - SN) // (2 * SN)),)
+    # ceil((budget - SN) / (2 SN)) iterations, the fewest that can spend the whole budget,
+    # with or without refinement (so both share one colony program); with refinement the
+    # colony stops at its share, budget - refine, and idles for the rest of the scan.
+    assert r.info.n_evals.shape == (-(-(budget - SN) // (2 * SN)),)
+    assert int(r.info.n_evals[-1]) == budget - refine
+    assert r.history.shape == (r.info.n_evals.shape[0] + refine,)
 
 
 @pytest.mark.parametrize("name", NAMES)
@@ -427,3 +431,40 @@ def test_init_hook_output_is_clipped_to_the_box(key):
     r = optim.solve("abc", key, testfns.sphere, LOWER, UPPER, data=SHIFT, init=outside,
                     colony_size=SN, max_iter=1)
     assert float(jnp.max(r.best_x)) <= 5.0
+
+
+def test_refine_entries_reuse_the_colony_program_and_share_one_refinement(key):
+    """``abc+refine`` runs ``abc``'s compiled colony program (same scan length, the
+    budget as data) and then one refinement program, which ``cts-abc+refine`` and
+    ``cts-abc-anchored+refine`` reuse; the result equals the two steps done by hand
+    (``abc`` frozen at its share of the budget, then :func:`optim.refine` from its best)."""
+    from uah_jax.optim import api
+    from uah_jax.optim.colony import n_iter_for
+
+    keys = jax.random.split(key, 3)
+    budget, steps = 400, 30
+    base = dict(colony_size=SN, max_evals=budget)
+    extra = dict(refine_steps=steps, refine_lr=0.05)
+    optim.solve_many("abc", keys, testfns.sphere, LOWER, UPPER, data=SHIFT, **base)
+    colonies = api._solve_many_jit._cache_size()
+    r = optim.solve_many("abc+refine", keys, testfns.sphere, LOWER, UPPER, data=SHIFT,
+                         **base, **extra)
+    assert api._solve_many_jit._cache_size() == colonies  # abc's colony program
+    optim.solve_many("cts-abc", keys, testfns.sphere, LOWER, UPPER, data=SHIFT, **base)
+    colonies = api._solve_many_jit._cache_size()
+    refines = api._refine_many_jit._cache_size()
+    for name in ("cts-abc+refine", "cts-abc-anchored+refine"):
+        optim.solve_many(name, keys, testfns.sphere, LOWER, UPPER, data=SHIFT, **base,
+                         **extra)
+    assert api._solve_many_jit._cache_size() == colonies
+    assert api._refine_many_jit._cache_size() == refines  # abc+refine's refinement
+    # by hand: the colony at its share of the budget over the whole budget's scan
+    c = optim.solve_many("abc", keys, testfns.sphere, LOWER, UPPER, data=SHIFT,
+                         colony_size=SN, max_evals=budget - steps,
+                         max_iter=n_iter_for(SN, None, budget))
+    np.testing.assert_array_equal(np.asarray(r.history[:, :-steps]), np.asarray(c.history))
+    for i in range(len(keys)):
+        f = optim.refine(testfns.sphere, c.best_x[i], LOWER, UPPER, steps=steps, data=SHIFT,
+                         lr=0.05)
+        np.testing.assert_allclose(float(r.best_f[i]), float(f.f), rtol=1e-4)  # rounding
+    assert np.all(np.asarray(r.n_evals) == budget)

@@ -127,9 +127,13 @@ def _split_options(name: str, options: dict, lower: Array, data: Any):
     if max_evals is not None:
         max_evals = check_int("max_evals", max_evals, sn + refine_steps + 1)
         # Refinement's exact evaluations come out of the same budget. The budget itself
-        # is traced; only the scan length it implies (without max_iter) is static.
+        # is traced; only the scan length it implies (without max_iter) is static. The
+        # scan length is the one of the whole budget, as for the entry without
+        # refinement, so that both run the same compiled colony program: the budget
+        # mask freezes the colony once it has spent its share (ceil(refine_steps /
+        # (2 SN)) idle iterations at most, one at the defaults; docs/model.md §6.4).
         budget = max_evals - refine_steps
-    cfg_kw["max_iter"] = n_iter_for(sn, max_iter, budget)
+    cfg_kw["max_iter"] = n_iter_for(sn, max_iter, max_evals)
     config, params = algo.shared(algo.config(**cfg_kw, **dict(algo.fixed)),
                                  algo.params(**prm_kw))
     params = params.checked(lower.dtype)
@@ -154,36 +158,97 @@ def _split_options(name: str, options: dict, lower: Array, data: Any):
 # --------------------------------------------------------------------------------- core
 
 
-def _solve_core(key, lower, upper, data, nums: _Numbers, *, objective, smooth,
-                static: _Static) -> Result:
+def _colony_core(key, lower, upper, data, nums: _Numbers, *, objective, smooth,
+                 static: _Static) -> Result:
+    """The colony alone (``static.refine_steps`` is 0 here; see :func:`_colony_part`)."""
+    del smooth  # the colony's program does not depend on it
     state, info = static.run(key, objective, lower, upper, data, static.config, nums.params,
                              nums.budget, static.init)
-    best_x, best_f, history = state.best_x, state.best_f, info.best_f
-    n_evals, n_grads = state.n_evals, jnp.zeros((), jnp.int32)
-    if static.refine_steps:
-        opt = static.optimizer or default_optimizer(static.refine_steps, nums.refine_lr)
-        r = refine_core(objective, smooth, opt, static.refine_steps, best_x, best_f,
-                        lower, upper, data, nums.temps)
-        best_x, best_f = r.x, r.f
-        history = jnp.concatenate([history, r.history])
-        n_evals, n_grads = n_evals + r.n_evals, r.n_grads
-    return Result(best_x, best_f, history, n_evals, n_grads,
-                  converged_at(history, nums.rtol, nums.atol), info)
+    history = info.best_f
+    return Result(state.best_x, state.best_f, history, state.n_evals,
+                  jnp.zeros((), jnp.int32), converged_at(history, nums.rtol, nums.atol), info)
+
+
+def _refine_numbers(nums: _Numbers) -> _Numbers:
+    """The numbers the refinement reads (the colony's params dropped, so every entry's
+    refinement has the same argument structure and shares one program)."""
+    return nums._replace(params=None, budget=None)
+
+
+def _refine_core(r: Result, lower, upper, data, nums: _Numbers, *, objective, smooth,
+                 optimizer, steps: int) -> Result:
+    """Gradient refinement after a colony's result ``r`` (one seed); ``nums`` from
+    :func:`_refine_numbers`."""
+    opt = optimizer or default_optimizer(steps, nums.refine_lr)
+    f = refine_core(objective, smooth, opt, steps, r.best_x, r.best_f, lower, upper, data,
+                    nums.temps)
+    history = jnp.concatenate([r.history, f.history])
+    return Result(f.x, f.f, history, r.n_evals + f.n_evals, f.n_grads,
+                  converged_at(history, nums.rtol, nums.atol), r.info)
+
+
+def _colony_part(kw: dict, nums: _Numbers) -> tuple[dict, _Numbers, dict | None]:
+    """Splits a solve in two programs: ``(colony kw, colony nums, refine kw or None)``.
+
+    The colony runs as the entry without ``+refine`` would (the same static config,
+    ``smooth`` and temperatures left out), so ``abc`` and ``abc+refine`` (and both
+    CTS-ABC readings with and without refinement) share one compiled colony program;
+    the refinement is a second program, shared by every ``+refine`` entry on the same
+    problem."""
+    static = kw["static"]
+    if not static.refine_steps:
+        return kw, nums, None
+    colony = dict(kw, smooth=None, static=dataclasses.replace(static, refine_steps=0,
+                                                               optimizer=None))
+    refine = dict(objective=kw["objective"], smooth=kw["smooth"],
+                  optimizer=static.optimizer, steps=static.refine_steps)
+    return colony, nums._replace(temps=None), refine
+
+
+def _solve_core(key, lower, upper, data, nums: _Numbers, *, objective, smooth,
+                static: _Static) -> Result:
+    """Colony then refinement in one trace (for callers that compose it themselves)."""
+    kw = dict(objective=objective, smooth=smooth, static=static)
+    ckw, cnums, rkw = _colony_part(kw, nums)
+    r = _colony_core(key, lower, upper, data, cnums, **ckw)
+    return r if rkw is None else _refine_core(r, lower, upper, data, _refine_numbers(nums),
+                                              **rkw)
 
 
 _STATIC = ("objective", "smooth", "static")
+_REFINE_STATIC = ("objective", "smooth", "optimizer", "steps")
+
+
+@functools.partial(jax.jit, static_argnames=_REFINE_STATIC)
+def _refine_jit(r, lower, upper, data, nums, **kw):
+    return _refine_core(r, lower, upper, data, nums, **kw)
+
+
+@functools.partial(jax.jit, static_argnames=_REFINE_STATIC)
+def _refine_many_jit(r, lower, upper, data, nums, **kw):
+    return jax.vmap(functools.partial(_refine_core, **kw),
+                    in_axes=(0, None, None, None, None))(r, lower, upper, data, nums)
+
+
+@functools.partial(jax.jit, static_argnames=(*_REFINE_STATIC, "mesh"))
+def _refine_sharded_jit(r, lower, upper, data, nums, *, mesh, **kw):
+    rep = PartitionSpec()
+    body = jax.vmap(functools.partial(_refine_core, **kw), in_axes=(0, None, None, None, None))
+    fn = jax.shard_map(body, mesh=mesh, in_specs=(PartitionSpec("seeds"), rep, rep, rep, rep),
+                       out_specs=PartitionSpec("seeds"), check_vma=False)
+    return fn(r, lower, upper, data, nums)
 
 
 @functools.partial(jax.jit, static_argnames=_STATIC)
 def _solve_jit(key, lower, upper, data, nums, **kw):
-    return _solve_core(key, lower, upper, data, nums, **kw)
+    return _colony_core(key, lower, upper, data, nums, **kw)
 
 
 def _batched(kw: dict, chunk: int | None) -> Callable:
     """``f(keys [B], lower, upper, data, nums)`` -> Result ``[B]``: one ``vmap``,
     or, with ``chunk``, a ``lax.map`` over padded chunks of ``chunk`` seeds (bounded
     memory: large batches stay in cache)."""
-    core = functools.partial(_solve_core, **kw)
+    core = functools.partial(_colony_core, **kw)
     vm = jax.vmap(core, in_axes=(0, None, None, None, None))
     if chunk is None:
         return vm
@@ -277,7 +342,10 @@ def solve(
     """
     key = as_keys(key, batched=False)
     lower, upper, nums, kw = _prepare(name, objective, lower, upper, data, options)
-    return _solve_jit(key, lower, upper, data, nums, **kw)
+    ckw, cnums, rkw = _colony_part(kw, nums)
+    r = _solve_jit(key, lower, upper, data, cnums, **ckw)
+    return r if rkw is None else _refine_jit(r, lower, upper, data, _refine_numbers(nums),
+                                             **rkw)
 
 
 def solve_many(
@@ -307,12 +375,18 @@ def solve_many(
     if chunk_size is not None and int(chunk_size) < 1:
         raise ValueError(f"`chunk_size` (={chunk_size}) must be >= 1")
     chunk = None if chunk_size is None else int(chunk_size)
+    ckw, cnums, rkw = _colony_part(kw, nums)
     if devices is None:
-        return _solve_many_jit(keys, lower, upper, data, nums, chunk=chunk, **kw)
+        r = _solve_many_jit(keys, lower, upper, data, cnums, chunk=chunk, **ckw)
+        return r if rkw is None else _refine_many_jit(r, lower, upper, data,
+                                                      _refine_numbers(nums), **rkw)
     n = keys.shape[0]
     keys, mesh = _seed_mesh(keys, devices)
-    out = _solve_sharded_jit(keys, lower, upper, data, nums, mesh=mesh, chunk=chunk, **kw)
-    return jax.tree_util.tree_map(lambda a: a[:n], out)
+    r = _solve_sharded_jit(keys, lower, upper, data, cnums, mesh=mesh, chunk=chunk, **ckw)
+    if rkw is not None:
+        r = _refine_sharded_jit(r, lower, upper, data, _refine_numbers(nums), mesh=mesh,
+                                **rkw)
+    return jax.tree_util.tree_map(lambda a: a[:n], r)
 
 
 def _seed_mesh(keys, devices):
