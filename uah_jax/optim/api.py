@@ -205,16 +205,6 @@ def _colony_part(kw: dict, nums: _Numbers) -> tuple[dict, _Numbers, dict | None]
     return colony, nums._replace(temps=None), refine
 
 
-def _solve_core(key, lower, upper, data, nums: _Numbers, *, objective, smooth,
-                static: _Static) -> Result:
-    """Colony then refinement in one trace (for callers that compose it themselves)."""
-    kw = dict(objective=objective, smooth=smooth, static=static)
-    ckw, cnums, rkw = _colony_part(kw, nums)
-    r = _colony_core(key, lower, upper, data, cnums, **ckw)
-    return r if rkw is None else _refine_core(r, lower, upper, data, _refine_numbers(nums),
-                                              **rkw)
-
-
 _STATIC = ("objective", "smooth", "static")
 _REFINE_STATIC = ("objective", "smooth", "optimizer", "steps")
 
