@@ -75,7 +75,7 @@ def test_plan_bad_input_one_line_exit_2(tmp_path, case, match):
     assert not (tmp_path / "o" / "mission.json").exists()
 
 
-def _cli_with(tmp_path, patch: str, args):
+def _cli_with(patch: str, args):
     """``uah-jax plan`` in a subprocess with ``patch`` (Python source) run first: the
     tests use it to slow the flight's steps or to send the signal at a chosen moment, so
     that they do not race the flight (steps take milliseconds)."""
@@ -92,7 +92,7 @@ def test_ctrl_c_mid_flight_leaves_a_loadable_record(tmp_path):
     out = tmp_path / "out"
     slow = ("import uah_jax.cli.plan as P\n_p = P._progress\n"
             "P._progress = lambda *a: (_p(*a), time.sleep(0.1))")
-    p = _cli_with(tmp_path, slow, [sc, "--out", str(out), *FAST])
+    p = _cli_with(slow, [sc, "--out", str(out), *FAST])
     os.set_blocking(p.stderr.fileno(), False)
     seen, t_end = b"", time.time() + 300
     while b"step    3" not in seen and time.time() < t_end and p.poll() is None:
@@ -121,7 +121,7 @@ def test_ctrl_c_while_the_record_is_finished_still_writes_it(tmp_path):
             "        _sent.append(1); os.kill(os.getpid(), signal.SIGINT); time.sleep(0.5)\n"
             "    return _e(m)\n"
             "D.exposure_of = late")
-    p = _cli_with(tmp_path, late, [sc, "--out", str(out), *FAST])
+    p = _cli_with(late, [sc, "--out", str(out), *FAST])
     out_s, err_s = p.communicate(timeout=300)
     assert p.returncode == 130, (out_s, err_s)
     assert b"Traceback" not in err_s
