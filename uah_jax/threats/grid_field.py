@@ -8,9 +8,10 @@ squared distance and the height of every threat.
 
 Layout (docs/model.md §5.9: the threat term is bound by table reads): the table is
 ``[H, W, S, K, 2]`` (distance km, height m), so for one point the two neighbouring slices
-of all K threats at one grid node are ``4K`` contiguous numbers: four contiguous reads
-per point (the four corners of its cell), instead of ``8K`` scattered reads from
-``[K, S, H, W]`` arrays. float32 by default; float16 (the forecast's ``field_dtype``)
+of all K threats at one grid node are ``4K`` contiguous numbers, read as two rows of
+``2K`` (one per slice; faster on CPU than one read of ``4K``): eight row reads per point
+(two per corner of its cell), instead of ``8K`` scattered reads from ``[K, S, H, W]``
+arrays. float32 by default; float16 (the forecast's ``field_dtype``)
 halves the memory, rounds by 2^-11 relative (0.02 km at 40 km, 0.25 km at 400 km;
 heights 0.5 m at 1000 m) and on CPU reads ~2x slower (the conversion runs inside XLA's
 gather loop). Even so, ~100 numbers gathered per point make this field ~10x slower in
@@ -24,10 +25,8 @@ from __future__ import annotations
 
 from typing import NamedTuple
 
-import jax
 import jax.numpy as jnp
 import numpy as np
-from jax import lax
 
 __all__ = ["GridField", "GridColumns", "FAR_KM", "COLUMNS_MAX_BYTES", "field_columns",
            "sample_field"]
@@ -60,22 +59,18 @@ class GridField(NamedTuple):
     def sample(self, x, y, t):
         """``(dist2 [K, P] km², height [K, P] m)`` at points ``x, y [P]`` km, times ``t [P]`` h."""
         h, w, s, k, _ = self.table.shape
-        f32 = jnp.float32
         u = jnp.clip((x - self.x_min) * self.inv_cell, 0.0, w - 1.0)
         v = jnp.clip((y - self.y_min) * self.inv_cell, 0.0, h - 1.0)
         j0 = jnp.clip(jnp.floor(u).astype(jnp.int32), 0, w - 2)
         i0 = jnp.clip(jnp.floor(v).astype(jnp.int32), 0, h - 2)
         fu, fv = u - j0, v - i0
-        ns, start, fs = _slices(self, t)
-        tab = self.table.reshape((h, w, s * k * 2))
-        blk = ns * k * 2
+        ns, s0, fs = _slices(self, t)
+        rows = self.table.reshape((h * w * s, k * 2))  # one slice of one node per row
 
         def corner(di, dj):
-            # One contiguous read per corner: both slices, all K threats, (d, height);
-            # interpolated in time at once -> [P, K, 2].
-            g = jax.vmap(lambda i, j, st: lax.dynamic_slice(tab, (i, j, st), (1, 1, blk)))(
-                i0 + di, j0 + dj, start).reshape((-1, ns, k, 2)).astype(f32)
-            return g[:, 0] + fs[:, None, None] * (g[:, 1] - g[:, 0]) if ns == 2 else g[:, 0]
+            # The node's slice s0 (and s0 + 1) as rows of 2K numbers, interpolated in
+            # time -> [P, K, 2].
+            return _read(rows, ((i0 + di) * w + j0 + dj) * s + s0, ns, fs, k)
 
         c00, c01, c10, c11 = corner(0, 0), corner(0, 1), corner(1, 0), corner(1, 1)
         fu_, fv_ = fu[:, None, None], fv[:, None, None]
@@ -87,15 +82,29 @@ class GridField(NamedTuple):
 
 
 def _slices(field: GridField, t):
-    """``(ns, start [P], fs [P])``: slices read per point (2, or 1 for a one-slice
-    table), the offset of the first one in a node's ``S K 2`` run, and the time weight
-    (linear in time, clamped to the first and last slice)."""
-    _, _, s, k, _ = field.table.shape
+    """``(ns, s0 [P], fs [P])``: slices read per point (2, or 1 for a one-slice table),
+    the first one's index and the time weight (linear in time, clamped to the first and
+    last slice)."""
+    s = field.table.shape[2]
     if s == 1:
         return 1, jnp.zeros(jnp.shape(t), jnp.int32), jnp.zeros(jnp.shape(t), jnp.float32)
     ts = jnp.clip((t - field.t0) * field.inv_dt, 0.0, s - 1.0)
     s0 = jnp.clip(jnp.floor(ts).astype(jnp.int32), 0, s - 2)
-    return 2, s0 * (k * 2), ts - s0
+    return 2, s0, ts - s0
+
+
+def _read(rows, r0, ns: int, fs, k: int):
+    """Rows ``r0 [P]`` (and ``r0 + 1`` when ``ns == 2``) of ``rows [N, 2K]``, linear in
+    time with weight ``fs [P]`` -> ``[P, K, 2]`` float32.
+
+    One gather per slice, of rows of ``2K`` numbers: on CPU, two such reads per node
+    measured 1.2-1.3x faster in the exact forecast cost than one read of both slices'
+    ``4K`` contiguous numbers (``benchmarks/bench_cost.py``), with identical values."""
+    g0 = rows[r0].reshape((-1, k, 2)).astype(jnp.float32)
+    if ns == 1:
+        return g0
+    g1 = rows[r0 + 1].reshape((-1, k, 2)).astype(jnp.float32)
+    return g0 + fs[:, None, None] * (g1 - g0)
 
 
 # ---------------------------------------------------------------------------------------
@@ -113,7 +122,7 @@ class GridColumns(NamedTuple):
     The path cost's evaluation points have fixed x (the planes ``P_1..P_n`` and fixed
     fractions of the segments between them, eq. 1), so each point's column pair and
     x-weight are known when the problem is made. Interpolating the table there once
-    (``[P, H, S K 2]``) leaves two contiguous reads per point (rows ``i0`` and ``i0 +
+    (``[P, H, S K 2]``) leaves two nodes to read per point (rows ``i0`` and ``i0 +
     1``) instead of four, which roughly halves the cost of an exact forecast field (the
     table reads are ~95 % of it). Equal to :meth:`GridField.sample` up to float32
     rounding (the same trilinear interpolation, x first).
@@ -167,18 +176,15 @@ def sample_field(field, columns, x, y, t):
 
 def _sample_columns(field: GridField, cols: GridColumns, y, t):
     h, w, s, k, _ = field.table.shape
-    f32 = jnp.float32
     v = jnp.clip((y - field.y_min) * field.inv_cell, 0.0, h - 1.0)
     i0 = jnp.clip(jnp.floor(v).astype(jnp.int32), 0, h - 2)
     fv = v - i0
-    ns, start, fs = _slices(field, t)
-    blk = ns * k * 2
+    ns, s0, fs = _slices(field, t)
+    rows = cols.table.reshape((-1, k * 2))  # [P H S, 2K]: one slice of one node per row
     pts = jnp.arange(y.shape[0], dtype=jnp.int32)
 
     def row(di):
-        g = jax.vmap(lambda p, i, st: lax.dynamic_slice(cols.table, (p, i, st), (1, 1, blk)))(
-            pts, i0 + di, start).reshape((-1, ns, k, 2)).astype(f32)
-        return g[:, 0] + fs[:, None, None] * (g[:, 1] - g[:, 0]) if ns == 2 else g[:, 0]
+        return _read(rows, (pts * h + i0 + di) * s + s0, ns, fs, k)
 
     lo, hi = row(0), row(1)
     val = lo + fv[:, None, None] * (hi - lo)  # [P, K, 2]
