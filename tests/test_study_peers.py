@@ -101,3 +101,22 @@ def test_pygmo_abc_spends_exactly_the_budget_and_is_pure_in_the_keys(sphere):
     assert np.median(b.final) < _random_search(sphere, 1000)
     again = algorithms.run_algorithm("pygmo-abc", sphere, keys[1:], 1000)
     np.testing.assert_array_equal(again.final, b.final[1:])
+
+
+def test_pygmo_abc_in_worker_processes_equals_one_process(sphere):
+    """The seeds spread over 2 (or 3: more than the seeds) worker processes give the very
+    runs of one process, in seed order; a worker's failure is an error, not lost seeds."""
+    pytest.importorskip("pygmo")
+    from uah_jax.study import _pygmo
+
+    keys = jax.random.split(jax.random.key(2), 3)
+    one = algorithms._run_pygmo(sphere, keys, 400, workers=1)
+    for workers in (2, 5):
+        many = algorithms._run_pygmo(sphere, keys, 400, workers=workers)
+        np.testing.assert_array_equal(many.final, one.final)
+        np.testing.assert_array_equal(many.best_x, one.best_x)
+        np.testing.assert_array_equal(many.curve, one.curve)
+        np.testing.assert_array_equal(many.converged_at, one.converged_at)
+    with pytest.raises(RuntimeError, match="pygmo worker failed"):
+        _pygmo.run_seeds("no-such-function", sphere.data.shift, sphere.lower, sphere.upper,
+                         400, 4, algorithms.SN, [1, 2], workers=2)

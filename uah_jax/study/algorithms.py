@@ -22,16 +22,15 @@ spent, and the iterations to converge (the paper's Tables 5-6).
     clipped into the cube, and that clipped point is evaluated and told; PSO's
     velocity is zeroed on a clipped coordinate (absorbing walls, SPSO 2007);
   - ``pygmo-abc``: pygmo's C++ ``bee_colony`` with its default ``limit`` = 20 and SN
-    food sources (test functions only, one seed at a time in Python), read at exactly
+    food sources (test functions only; each seed's run is bound by pygmo's Python
+    callback, so the seeds are spread over one process per core), read at exactly
     ``evals`` evaluations although a generation costs 2 SN.
 """
 
 from __future__ import annotations
 
-import contextlib
 import functools
 import os
-import sys
 import time
 from collections.abc import Callable, Sequence
 from typing import Any, NamedTuple
@@ -105,7 +104,7 @@ def available(name: str, problem) -> str | None:
             return "evosax is not installed (pip install -e '.[bench]')"
         return None
     if name == "pygmo-abc":
-        if problem.is_path or problem.name not in _np_functions():
+        if problem.is_path or problem.name not in _pygmo_functions():
             return "pygmo runs on the test functions only (its Python callback is per point)"
         try:
             import pygmo  # noqa: F401
@@ -159,7 +158,7 @@ def run_algorithm(name: str, problem, keys, evals: int, *, devices=None,
         evals: the evaluation budget per seed.
         devices: shard the seeds over devices (:func:`uah_jax.optim.solve_many`, and
             :func:`uah_jax.optim.map_seeds` for the planner and evosax; pygmo runs on
-            the host).
+            the host, its seeds spread over one process per core).
         chunk_size: passed to :func:`uah_jax.optim.solve_many`.
 
     Raises:
@@ -175,7 +174,7 @@ def run_algorithm(name: str, problem, keys, evals: int, *, devices=None,
         return _run_planner(problem, keys, evals, devices)
     if name.startswith("evosax-"):
         return _run_evosax(name, problem, keys, evals, devices)
-    return _run_pygmo(problem, keys, evals)  # C++, one process: no devices
+    return _run_pygmo(problem, keys, evals)  # host processes: no devices
 
 
 def _run_registry(name, problem, keys, evals, devices, chunk_size) -> Batch:
@@ -333,84 +332,22 @@ def _run_evosax(name, problem, keys, evals, devices=None) -> Batch:
 # ------------------------------------------------------------------------------- pygmo
 
 
-@contextlib.contextmanager
-def _quiet_stdout():
-    """Silences the process's stdout (C++ code prints there: pygmo's verbose log)."""
-    sys.stdout.flush()
-    saved = os.dup(1)
-    with open(os.devnull, "w") as null:
-        os.dup2(null.fileno(), 1)
-        try:
-            yield
-        finally:
-            sys.stdout.flush()
-            os.dup2(saved, 1)
-            os.close(saved)
+def _pygmo_functions() -> dict:
+    from uah_jax.study import _pygmo
+
+    return _pygmo.np_functions()
 
 
-def _np_functions():
-    """NumPy twins of :mod:`uah_jax.testfns` (same formulas, ``(x, shift)``): pygmo calls
-    its fitness once per point from C++, and a JAX dispatch per point would dominate."""
-
-    def sphere(x, s):
-        z = x - s
-        return float(z @ z)
-
-    def rosenbrock(x, s):
-        y = x - s + 1.0
-        return float(np.sum(100.0 * (y[1:] - y[:-1] ** 2) ** 2 + (1.0 - y[:-1]) ** 2))
-
-    def rastrigin(x, s):
-        z = x - s
-        return float(10.0 * z.size + np.sum(z * z - 10.0 * np.cos(2.0 * np.pi * z)))
-
-    def griewank(x, s):
-        z = x - s
-        i = np.arange(1, z.size + 1)
-        return float(1.0 + z @ z / 4000.0 - np.prod(np.cos(z / np.sqrt(i))))
-
-    def ackley(x, s):
-        z = x - s
-        r = np.sqrt(np.mean(z * z) + 1e-30)
-        return float(-20.0 * np.exp(-0.2 * r) - np.exp(np.mean(np.cos(2.0 * np.pi * z)))
-                     + 20.0 + np.e)
-
-    return dict(sphere=sphere, rosenbrock=rosenbrock, rastrigin=rastrigin, griewank=griewank,
-                ackley=ackley)
-
-
-class _PygmoUDP:
-    """A pygmo user-defined problem around a NumPy objective of one point, counting the
-    evaluations: only the first ``budget`` enter the record (``best``, ``best_x`` and
-    ``trace``, the best-so-far after each counted evaluation), so a run that ends
-    mid-generation past the budget is read at exactly ``budget`` evaluations."""
-
-    def __init__(self, fn, lower, upper, budget):
-        self._fn, self._lo, self._hi = fn, lower, upper
-        self.budget = int(budget)
-        self.best, self.best_x, self.trace = np.inf, None, []
-
-    def fitness(self, x):
-        f = self._fn(x)
-        if len(self.trace) < self.budget:
-            if f < self.best:
-                self.best, self.best_x = f, np.array(x, np.float64)
-            self.trace.append(self.best)
-        return [f]
-
-    def get_bounds(self):
-        return (self._lo.tolist(), self._hi.tolist())
-
-
-def _run_pygmo(problem, keys: Sequence, evals) -> Batch:
+def _run_pygmo(problem, keys: Sequence, evals, workers: int | None = None) -> Batch:
     """pygmo's ``bee_colony`` with its defaults (``limit`` = 20 trials) and ``SN`` food
     sources; it spends ``2 SN`` evaluations a generation, so it runs enough generations to
-    pass the budget and is read at exactly ``evals`` (:class:`_PygmoUDP`)."""
-    import pygmo as pg
-
+    pass the budget and is read at exactly ``evals`` (:class:`~uah_jax.study._pygmo.
+    PygmoUDP`). The seeds run in ``workers`` processes (default: one per core this
+    process may use), since pygmo's Python fitness holds the GIL."""
     from uah_jax.optim import converged_at, n_iter_for
+    from uah_jax.study import _pygmo
 
-    fn = _np_functions()[problem.name]
+    fn = _pygmo.np_functions()[problem.name]
     shift = np.asarray(problem.data.shift, np.float64)
     lo, hi = np.asarray(problem.lower, np.float64), np.asarray(problem.upper, np.float64)
     mid = 0.5 * (lo + hi)
@@ -420,21 +357,15 @@ def _run_pygmo(problem, keys: Sequence, evals) -> Batch:
     evals = int(evals)
     gens = n_iter_for(SN, None, evals)
     seeds = np.asarray(jax.random.key_data(keys))[:, -1].astype(np.int64) % (2**31)
-    finals, xs, traces, gen_best = [], [], [], []
+    if workers is None:
+        workers = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (
+            os.cpu_count() or 1)
     t0 = time.perf_counter()
-    for s in seeds:
-        prob = pg.problem(_PygmoUDP(lambda x: fn(np.asarray(x), shift), lo, hi, evals))
-        algo = pg.algorithm(pg.bee_colony(gen=gens, seed=int(s)))
-        algo.set_verbosity(1)  # one log line per generation, for the iterations to converge
-        with _quiet_stdout():
-            pop = algo.evolve(pg.population(prob, size=SN, seed=int(s)))
-        udp = pop.problem.extract(_PygmoUDP)
-        trace = np.asarray(udp.trace, np.float64)
-        finals.append(float(udp.best))
-        xs.append(udp.best_x)
-        traces.append(trace)
-        log = algo.extract(pg.bee_colony).get_log()  # (gen, fevals, best, current best)
-        gen_best.append([trace[min(int(row[1]), len(trace)) - 1] for row in log])
+    runs = _pygmo.run_seeds(problem.name, shift, lo, hi, evals, gens, SN, seeds, workers)
+    finals = [r[0] for r in runs]
+    xs = [r[1] for r in runs]
+    traces = [r[2] for r in runs]
+    gen_best = [r[3] for r in runs]
     sec = time.perf_counter() - t0
     n_evals = np.array([len(t) for t in traces])
     width = n_evals.max()
