@@ -97,9 +97,10 @@ def _read(rows, r0, ns: int, fs, k: int):
     """Rows ``r0 [P]`` (and ``r0 + 1`` when ``ns == 2``) of ``rows [N, 2K]``, linear in
     time with weight ``fs [P]`` -> ``[P, K, 2]`` float32.
 
-    One gather per slice, of rows of ``2K`` numbers: on CPU, two such reads per node
-    measured 1.2-1.3x faster in the exact forecast cost than one read of both slices'
-    ``4K`` contiguous numbers (``benchmarks/bench_cost.py``), with identical values."""
+    One gather per slice, of rows of ``2K`` numbers: on CPU, the exact forecast cost
+    measured 1.1x (Map 1) to 1.3x (Map 2) faster so with the column form, 1.2-1.5x with
+    the four corners, than with one read of both slices' ``4K`` contiguous numbers, and
+    gives the same values."""
     g0 = rows[r0].reshape((-1, k, 2)).astype(jnp.float32)
     if ns == 1:
         return g0
