@@ -1,6 +1,7 @@
 """uah_jax: ground-threat-prediction path planning for an unmanned autonomous helicopter."""
 
 from uah_jax import geo, mission, optim, plot, scenarios, study, testfns
+from uah_jax._cache import enable_compilation_cache
 from uah_jax.cost import (
     CostTerms,
     Problem,
@@ -54,4 +55,5 @@ __all__ = [
     "Assessment", "assess", "PlanResult", "plan_path", "plan_paths",
     "mission", "fly", "Mission", "evaluate_plans",
     "geo", "Geo", "export", "NoFlyZone", "PolygonField", "StackedField", "scenario_field",
+    "enable_compilation_cache",
 ]

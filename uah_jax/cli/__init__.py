@@ -17,7 +17,11 @@ Commands:
   flown mission as a QGroundControl ``.plan``, ArduPilot ``.waypoints``, GeoJSON or KML
   (:mod:`uah_jax.cli.export`).
 
-``SCENARIO`` is a preset name (``map1``, ``map2``) or a scenario JSON file. A user error
+``SCENARIO`` is a preset name (``map1``, ``map2``) or a scenario JSON file. Compiled
+programs are kept on disk between runs (:func:`uah_jax.enable_compilation_cache`: in
+``$UAH_JAX_CACHE``, default ``~/.cache/uah_jax/xla``), so a repeated command skips its
+compilations; ``uah-jax --no-cache COMMAND`` or ``UAH_JAX_CACHE=off`` turn that off.
+A user error
 (a missing or invalid file, a bad option value, an unwritable output folder) prints one
 line, ``uah-jax: error: <message>``, on stderr and exits with status 2.
 
@@ -37,6 +41,16 @@ from uah_jax.cli._common import CliError, one_line
 
 __all__ = ["main", "build_parser", "COMMANDS"]
 
+
+def _enable_cache() -> None:
+    from uah_jax._cache import enable_compilation_cache
+
+    try:
+        enable_compilation_cache()
+    except OSError as e:  # e.g. an unwritable home: run without the cache
+        print(f"uah-jax: warning: compiled programs are not kept ({one_line(e)}); "
+              "set UAH_JAX_CACHE to a writable folder, or to off", file=sys.stderr)
+
 #: The command modules, in the order ``uah-jax --help`` lists them.
 COMMANDS = (show, forecast, plan, bench, export)
 
@@ -50,6 +64,10 @@ def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="uah-jax", description="Ground-threat-prediction path planning for an unmanned "
         "autonomous helicopter: scenario costs, threat forecasts and their pictures.")
+    p.add_argument("--no-cache", action="store_true",
+                   help="do not keep compiled programs on disk between runs (default: kept "
+                   "in $UAH_JAX_CACHE, else ~/.cache/uah_jax/xla; UAH_JAX_CACHE=off also "
+                   "turns this off)")
     sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
     for command in COMMANDS:
         command.add_parser(sub).set_defaults(_run=command.run)
@@ -72,6 +90,8 @@ def main(argv=None) -> int:
     """
     args = build_parser().parse_args(argv)
     try:
+        if not args.no_cache:
+            _enable_cache()
         return int(args._run(args) or 0)
     except CliError as e:
         print(f"uah-jax: error: {one_line(e)}", file=sys.stderr)
