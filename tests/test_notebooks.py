@@ -4,8 +4,10 @@ Execution: every notebook runs in its own Python kernel (nbclient) with
 ``UAH_NOTEBOOK_SIZE=ci`` (fewer seeds, particles and keys, smaller budgets, and fewer
 compiled programs: on a CPU compiling is most of a notebook's time, so the ci size skips
 the swept shapes and the study rows that no later cell reads; each notebook says at its
-top what it shrinks), two kernels at a time;
-a cell that raises fails that notebook's test with the cell's traceback. The executed
+top what it shrinks), one test per notebook, so pytest-xdist spreads them over its
+workers (longest first); a cell that raises fails that notebook's test with the cell's
+traceback. The notebooks keep compiled programs in the suite's shared on-disk cache
+(``tests/conftest.py``): what one of them compiled, the others load. The executed
 copies stay in memory: the committed files keep the outputs of a full-size run.
 
 Committed outputs: every code cell has been executed, no output is an error, each
@@ -17,7 +19,6 @@ from __future__ import annotations
 
 import asyncio
 import os
-from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import pytest
@@ -29,7 +30,7 @@ pytest.importorskip("ipykernel")
 FOLDER = Path(__file__).resolve().parents[1] / "notebooks"
 NOTEBOOKS = ("01_quickstart.ipynb", "02_threat_forecast.ipynb",
              "03_compare_optimisers.ipynb", "04_mission.ipynb")
-#: Longest first, so that two kernels finish at about the same time.
+#: Longest first, so that the workers finish at about the same time.
 RUN_ORDER = ("04_mission.ipynb", "01_quickstart.ipynb", "03_compare_optimisers.ipynb",
              "02_threat_forecast.ipynb")
 CELL_TIMEOUT_S = 600
@@ -44,17 +45,10 @@ def _execute(name: str) -> tuple[str, str | None]:
                                      resources={"metadata": {"path": str(FOLDER)}})
     env = dict(os.environ, UAH_NOTEBOOK_SIZE="ci")
     try:
-        asyncio.run(client.async_execute(env=env))  # a fresh event loop per thread
+        asyncio.run(client.async_execute(env=env))
     except nbclient.exceptions.CellExecutionError as e:
         return name, str(e)
     return name, None
-
-
-@pytest.fixture(scope="module")
-def executed() -> dict:
-    """Every notebook executed once, two kernels at a time: name -> error or None."""
-    with ThreadPoolExecutor(max_workers=2) as pool:
-        return dict(pool.map(_execute, RUN_ORDER))
 
 
 def test_the_notebooks_folder_holds_the_four_notebooks():
@@ -62,9 +56,9 @@ def test_the_notebooks_folder_holds_the_four_notebooks():
     assert sorted(RUN_ORDER) == list(NOTEBOOKS)
 
 
-@pytest.mark.parametrize("name", NOTEBOOKS)
-def test_notebook_runs_top_to_bottom(executed, name):
-    error = executed[name]
+@pytest.mark.parametrize("name", RUN_ORDER)
+def test_notebook_runs_top_to_bottom(name):
+    _, error = _execute(name)
     assert error is None, f"{name} failed at UAH_NOTEBOOK_SIZE=ci:\n{error}"
 
 
