@@ -93,3 +93,14 @@ def test_a_command_keeps_its_programs_in_the_folder(tmp_path):
 def test_bad_arguments_are_errors():
     with pytest.raises(ValueError, match="min_compile_seconds"):
         uah_jax.enable_compilation_cache("/tmp/never-created", min_compile_seconds=-1.0)
+
+
+def test_an_unusable_folder_warns_and_runs_without_the_cache(tmp_path, monkeypatch, capsys):
+    blocker = tmp_path / "a_file"
+    blocker.write_text("not a folder")
+    monkeypatch.setenv("UAH_JAX_CACHE", str(blocker))
+    before = jax.config.jax_compilation_cache_dir
+    cli._enable_cache()  # what `uah-jax COMMAND` does first
+    err = capsys.readouterr().err
+    assert err.startswith("uah-jax: warning: compiled programs are not kept")
+    assert jax.config.jax_compilation_cache_dir == before

@@ -41,6 +41,9 @@ from uah_jax.cli._common import CliError, one_line
 
 __all__ = ["main", "build_parser", "COMMANDS"]
 
+#: The command modules, in the order ``uah-jax --help`` lists them.
+COMMANDS = (show, forecast, plan, bench, export)
+
 
 def _enable_cache() -> None:
     from uah_jax._cache import enable_compilation_cache
@@ -50,9 +53,6 @@ def _enable_cache() -> None:
     except OSError as e:  # e.g. an unwritable home: run without the cache
         print(f"uah-jax: warning: compiled programs are not kept ({one_line(e)}); "
               "set UAH_JAX_CACHE to a writable folder, or to off", file=sys.stderr)
-
-#: The command modules, in the order ``uah-jax --help`` lists them.
-COMMANDS = (show, forecast, plan, bench, export)
 
 
 def build_parser() -> argparse.ArgumentParser:
