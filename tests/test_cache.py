@@ -18,18 +18,17 @@ from uah_jax import cli
 _SCRIPT = r"""
 import json, sys
 import jax, jax.numpy as jnp
-import uah_jax
+from uah_jax._cache import enable_compilation_cache
 
 hits = []
 jax.monitoring.register_event_listener(
     lambda event, **kw: hits.append(event) if event.endswith("cache_hits") else None)
 args = json.loads(sys.argv[1])
-folder = uah_jax.enable_compilation_cache(args["path"], min_compile_seconds=0.0)
-p = uah_jax.make_problem(uah_jax.scenarios.map1(), n_waypoints=6)
-x = jnp.linspace(p.lower, p.upper, 5)
-cost = jax.jit(jax.vmap(uah_jax.path_cost, in_axes=(None, 0)))(p, x)
+folder = enable_compilation_cache(args["path"], min_compile_seconds=0.0)
+x = jnp.linspace(0.0, 3.0, 7)
+y = jax.jit(lambda v: jnp.cumsum(jnp.sin(v) ** 2 + jnp.exp(-v)))(x)
 print(json.dumps(dict(folder=None if folder is None else str(folder), hits=len(hits),
-                      cost=[float(c) for c in cost])))
+                      y=[float(v) for v in y])))
 """
 
 
@@ -49,7 +48,7 @@ def test_a_second_process_loads_the_programs_the_first_compiled(tmp_path):
     assert any(name.startswith("jit_") for name in stored)
     second = _run(str(folder))
     assert second["hits"] >= 1
-    assert second["cost"] == first["cost"]  # the loaded program gives the same numbers
+    assert second["y"] == first["y"]  # the loaded program gives the same numbers
     assert sorted(os.listdir(folder)) == stored  # nothing compiled again
 
 
