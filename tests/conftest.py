@@ -1,11 +1,9 @@
 """Shared fixtures: fixed-seed keys and strict numerics for the whole suite.
 
-Compiled programs: the suite's processes (pytest-xdist workers, the command-line
-subprocesses, the notebook kernels) share one on-disk compilation cache for the run
-(``UAH_JAX_CACHE``, a fresh temporary folder removed at the end), so a program one of
-them compiled is loaded by the others instead of compiled again, and nothing is written
-to the user's own cache. Library code turns the cache on only where a test asks for it
-(the command line and the notebooks do, see ``uah_jax.enable_compilation_cache``).
+Compiled programs: the processes of a run that turn the on-disk compilation cache on
+(the command line, in-process or as a subprocess, and the notebook kernels; see
+``uah_jax.enable_compilation_cache``) share one folder, ``UAH_JAX_CACHE``: a fresh
+temporary folder, removed at the end, so nothing is written to the user's own cache.
 """
 
 import os

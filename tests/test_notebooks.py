@@ -6,8 +6,8 @@ compiled programs: on a CPU compiling is most of a notebook's time, so the ci si
 the swept shapes and the study rows that no later cell reads; each notebook says at its
 top what it shrinks), one test per notebook, so pytest-xdist spreads them over its
 workers (longest first); a cell that raises fails that notebook's test with the cell's
-traceback. The notebooks keep compiled programs in the suite's shared on-disk cache
-(``tests/conftest.py``): what one of them compiled, the others load. The executed
+traceback. The notebooks keep their compiled programs in the run's temporary cache
+folder (``tests/conftest.py``), not in the user's. The executed
 copies stay in memory: the committed files keep the outputs of a full-size run.
 
 Committed outputs: every code cell has been executed, no output is an error, each

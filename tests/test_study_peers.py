@@ -104,7 +104,7 @@ def test_pygmo_abc_spends_exactly_the_budget_and_is_pure_in_the_keys(sphere):
 
 
 def test_pygmo_abc_in_worker_processes_equals_one_process(sphere):
-    """The seeds spread over 2 (or 3: more than the seeds) worker processes give the very
+    """The seeds spread over 2 (or 5: more than the seeds) worker processes give the very
     runs of one process, in seed order; a worker's failure is an error, not lost seeds."""
     pytest.importorskip("pygmo")
     from uah_jax.study import _pygmo

@@ -117,7 +117,7 @@ def run_seeds(name: str, shift, lower, upper, evals: int, gens: int, sn: int, se
     processes (results in seed order, the same as with one).
 
     Returns:
-        per seed ``(final, best_x [D], trace [evals], best after each generation)``.
+        per seed ``(final, best_x [D], trace [<= evals], best after each generation)``.
 
     Raises:
         RuntimeError: a worker process failed (its error output is in the message).

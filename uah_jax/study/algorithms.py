@@ -39,6 +39,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from uah_jax.study import _pygmo
+
 __all__ = ["Batch", "run_algorithm", "available", "PEERS", "DEFAULT_ALGORITHMS", "SN"]
 
 #: Colony / population size of every algorithm (Table 4).
@@ -104,7 +106,7 @@ def available(name: str, problem) -> str | None:
             return "evosax is not installed (pip install -e '.[bench]')"
         return None
     if name == "pygmo-abc":
-        if problem.is_path or problem.name not in _pygmo_functions():
+        if problem.is_path or problem.name not in _pygmo.np_functions():
             return "pygmo runs on the test functions only (its Python callback is per point)"
         try:
             import pygmo  # noqa: F401
@@ -332,12 +334,6 @@ def _run_evosax(name, problem, keys, evals, devices=None) -> Batch:
 # ------------------------------------------------------------------------------- pygmo
 
 
-def _pygmo_functions() -> dict:
-    from uah_jax.study import _pygmo
-
-    return _pygmo.np_functions()
-
-
 def _run_pygmo(problem, keys: Sequence, evals, workers: int | None = None) -> Batch:
     """pygmo's ``bee_colony`` with its defaults (``limit`` = 20 trials) and ``SN`` food
     sources; it spends ``2 SN`` evaluations a generation, so it runs enough generations to
@@ -345,7 +341,6 @@ def _run_pygmo(problem, keys: Sequence, evals, workers: int | None = None) -> Ba
     PygmoUDP`). The seeds run in ``workers`` processes (default: one per core this
     process may use), since pygmo's Python fitness holds the GIL."""
     from uah_jax.optim import converged_at, n_iter_for
-    from uah_jax.study import _pygmo
 
     fn = _pygmo.np_functions()[problem.name]
     shift = np.asarray(problem.data.shift, np.float64)

@@ -13,9 +13,10 @@ of all K threats at one grid node are ``4K`` contiguous numbers, read as two row
 (two per corner of its cell), instead of ``8K`` scattered reads from ``[K, S, H, W]``
 arrays. float32 by default; float16 (the forecast's ``field_dtype``)
 halves the memory, rounds by 2^-11 relative (0.02 km at 40 km, 0.25 km at 400 km;
-heights 0.5 m at 1000 m) and on CPU reads ~2x slower (the conversion runs inside XLA's
-gather loop). Even so, ~100 numbers gathered per point make this field ~10x slower in
-the cost than :class:`~uah_jax.threats.field.StaticField`; the approximate
+heights 0.5 m at 1000 m) and on CPU read ~2x slower (the conversion runs inside XLA's
+gather loop; measured with the earlier one-block reads). Even so, the table reads make
+this field, read through the columns, ~7x slower in the cost than
+:class:`~uah_jax.threats.field.StaticField` (``benchmarks/bench_cost.py``); the approximate
 :class:`~uah_jax.threats._disc_field.DiscField` needs no reads. Distances are stored
 clipped to :data:`FAR_KM` (so an empty zone, whose distance is +inf, reads as "very far"
 and interpolation never meets inf).
@@ -97,10 +98,9 @@ def _read(rows, r0, ns: int, fs, k: int):
     """Rows ``r0 [P]`` (and ``r0 + 1`` when ``ns == 2``) of ``rows [N, 2K]``, linear in
     time with weight ``fs [P]`` -> ``[P, K, 2]`` float32.
 
-    One gather per slice, of rows of ``2K`` numbers: on CPU, the exact forecast cost
-    measured 1.1x (Map 1) to 1.3x (Map 2) faster so with the column form, 1.2-1.5x with
-    the four corners, than with one read of both slices' ``4K`` contiguous numbers, and
-    gives the same values."""
+    One gather per slice, of rows of ``2K`` numbers: the same values as one read of both
+    slices' ``4K`` contiguous numbers, and on CPU the exact forecast cost measured 1.1x
+    (Map 1) to 1.3x (Map 2) faster with the column form, 1.2-1.5x with the corners."""
     g0 = rows[r0].reshape((-1, k, 2)).astype(jnp.float32)
     if ns == 1:
         return g0
