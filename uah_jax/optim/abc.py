@@ -25,6 +25,7 @@ from typing import Any, NamedTuple
 
 import jax
 import jax.numpy as jnp
+from jax import lax
 
 from uah_jax.optim import colony
 from uah_jax.optim._checks import check_int, check_number
@@ -118,38 +119,54 @@ def step(
     params: ABCParams,
     budget: Any = None,
 ) -> tuple[ColonyState, Array]:
-    """One ABC iteration (employed, onlooker, scout); returns (state, n_scouts)."""
+    """One ABC iteration (employed, onlooker, scout); returns (state, n_scouts).
+
+    The employed and onlooker phases run as two trips of one inner ``lax.scan`` (the
+    employed bees are onlookers whose sources are ``0 .. SN-1``), and the scout's
+    candidate, which does not depend on the colony, is evaluated with each phase's
+    batch (``SN + 1`` points). So the compiled program holds one copy of the objective
+    for the whole iteration instead of three: on a path cost that is most of its
+    kernels, and compilation time follows the kernel count. Same draws, same
+    arithmetic, same results as the phases written out; the scout's point is
+    evaluated twice per iteration (counted once, when it fires).
+    """
     del t
     sn, d = state.x.shape
     bits = colony.Bits(key, n_bits(sn, d))
     order = jnp.arange(sn, dtype=jnp.int32)
+    # The iteration's words, in the order drawn: employed move (k, j, phi), roulette,
+    # onlooker move, scout.
+    u_roulette = bits.window(3 * sn, sn).uniform((sn,), state.x.dtype)
+    u_scout = bits.window(7 * sn, d).uniform((1, d), state.x.dtype)
+    bits.skip(n_bits(sn, d))
+    bits.done()
+    new = lower[None, :] + u_scout * (upper - lower)[None, :]
 
-    # Employed bees: bee i works source i.
-    v = colony.clip(_move_batch(bits, state.x, order), lower, upper)
-    fv = colony.evaluate(objective, v, data)
-    state = colony.greedy(state, v, fv, colony.budget_mask(state.n_evals, order, budget))
+    def phase(state, p):
+        # p = 0: employed bees, bee i works source i; p = 1: onlookers, roulette on
+        # eq. 39 fitness (eq. 44). Then the same move (eq. 40) and greedy selection.
+        src = jnp.where(p == 0, order, colony.roulette(u_roulette, colony.fitness(state.f)))
+        v = colony.clip(_move_batch(bits.window(4 * sn * p, 3 * sn), state.x, src),
+                        lower, upper)
+        fv = colony.evaluate(objective, jnp.concatenate([v, new]), data)
+        allowed = colony.budget_mask(state.n_evals, order, budget)
+        state = colony.greedy_many(state, src, v, fv[:sn], allowed)
+        best = colony.update_best(state)  # after the onlookers only
+        state = state._replace(best_x=jnp.where(p == 1, best.best_x, state.best_x),
+                               best_f=jnp.where(p == 1, best.best_f, state.best_f))
+        return state, fv[sn]
 
-    # Onlooker bees: roulette on eq. 39 fitness (eq. 44), then the same move.
-    src = colony.roulette(bits.uniform((sn,), state.x.dtype), colony.fitness(state.f))
-    v = colony.clip(_move_batch(bits, state.x, src), lower, upper)
-    fv = colony.evaluate(objective, v, data)
-    allowed = colony.budget_mask(state.n_evals, order, budget)
-    state = colony.greedy_many(state, src, v, fv, allowed)
-    state = colony.update_best(state)
+    state, f_new = lax.scan(phase, state, jnp.arange(2, dtype=jnp.int32))
 
     # One scout: the most-tried source, if it reached the limit (eq. 38).
     s = jnp.argmax(state.trials)
-    u = bits.uniform((1, d), state.x.dtype)
-    bits.done()
-    new = lower[None, :] + u * (upper - lower)[None, :]
-    f_new = colony.evaluate(objective, new, data)
     fire = (
         (order == s)
         & (state.trials[s] >= params.limit)
         & colony.budget_mask(state.n_evals, jnp.zeros((), jnp.int32), budget)
     )
     state = colony.replace(state, jnp.broadcast_to(new, state.x.shape),
-                           jnp.broadcast_to(f_new, state.f.shape), fire)
+                           jnp.broadcast_to(f_new[0], state.f.shape), fire)
     state = colony.update_best(state)
     return state, jnp.sum(fire, dtype=jnp.int32)
 

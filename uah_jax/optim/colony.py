@@ -128,7 +128,9 @@ def roulette(u: Array, fit: Array) -> Array:
     total = jnp.sum(fit)
     p = jnp.where(total > 0, fit / jnp.where(total > 0, total, 1.0), 1.0 / sn)
     cdf = jnp.cumsum(p)
-    idx = jnp.searchsorted(cdf, u * cdf[-1], side="right")  # first index with cdf > r
+    # first index with cdf > r; "compare_all" (a count of cdf <= r, the same index for a
+    # sorted cdf) compiles to one fused kernel where the default binary search is a loop
+    idx = jnp.searchsorted(cdf, u * cdf[-1], side="right", method="compare_all")
     return jnp.minimum(idx, sn - 1).astype(jnp.int32)
 
 
@@ -168,6 +170,27 @@ class Bits:
         self._bits = _fmix32(_fmix32(count * jnp.uint32(0x9E3779B9) + seed[0]) ^ seed[1])
         self._n = n
         self._pos = 0
+
+    @classmethod
+    def _of(cls, words: Array) -> Bits:
+        out = cls.__new__(cls)
+        out._bits, out._n, out._pos = words, words.shape[0], 0
+        return out
+
+    def window(self, start: Any, size: int) -> Bits:
+        """Words ``start .. start + size - 1`` as a :class:`Bits` of their own, drawn
+        from in order like this one. ``start`` may be traced (a phase index in a
+        ``lax.scan``); ``size`` is static. A window does not count as drawn here: the
+        caller lays the iteration's words out and calls :meth:`skip` for them."""
+        if isinstance(start, int) and not 0 <= start <= self._n - size:
+            raise RuntimeError(f"Bits: window [{start}, {start + size}) outside {self._n} words")
+        return Bits._of(lax.dynamic_slice_in_dim(self._bits, start, size))
+
+    def skip(self, size: int) -> None:
+        """Count ``size`` words as drawn (those read through :meth:`window`)."""
+        if self._pos + size > self._n:
+            raise RuntimeError(f"Bits: asked for {self._pos + size} words, drew {self._n}")
+        self._pos += size
 
     def _take(self, shape: tuple[int, ...]) -> Array:
         size = 1

@@ -48,6 +48,7 @@ from typing import Any, NamedTuple
 
 import jax
 import jax.numpy as jnp
+from jax import lax
 
 from uah_jax.optim import colony
 from uah_jax.optim._checks import check_choice, check_int, check_number
@@ -277,43 +278,69 @@ def step(
     params: CTSParams,
     budget: Any = None,
 ) -> tuple[ColonyState, Array]:
-    """One CTS-ABC iteration (Algorithm 2, lines 5-45); returns (state, n_scouts)."""
+    """One CTS-ABC iteration (Algorithm 2, lines 5-45); returns (state, n_scouts).
+
+    The three phases (employed, onlooker, scout) run as three trips of one inner
+    ``lax.scan`` whose body proposes the phase's ``SN`` candidates (a ``lax.cond``
+    between the leader/member moves and the scouts' restarts), evaluates them, and
+    folds them in (greedy selection, or the scouts' replacement). The compiled program
+    so holds one copy of the objective per iteration instead of three: on a path cost
+    that is most of its kernels, and compilation time follows the kernel count. The
+    draws and the arithmetic are those of the phases written out in order.
+    """
     sn, d = state.x.shape
     dtype = state.x.dtype
+    m = config.m
     omega = t.astype(dtype) / config.n_iter
-    bits = colony.Bits(key, n_bits(sn, d, config.m))
+    bits = colony.Bits(key, n_bits(sn, d, m))
     order = jnp.arange(sn, dtype=jnp.int32)
-
-    # Employed phase (Algorithm 1).
-    leader = jnp.argmin(state.f)
-    v = colony.clip(_propose(bits, state.x, order, leader, omega, config, params), lower, upper)
-    fv = colony.evaluate(objective, v, data)
-    state = colony.greedy(state, v, fv, colony.budget_mask(state.n_evals, order, budget))
-
-    # Onlooker phase: roulette (eq. 44), then the chosen source's leader/member move.
-    leader = jnp.argmin(state.f)
-    src = colony.roulette(bits.uniform((sn,), dtype), colony.fitness(state.f))
-    v = colony.clip(_propose(bits, state.x, src, leader, omega, config, params), lower, upper)
-    fv = colony.evaluate(objective, v, data)
-    allowed = colony.budget_mask(state.n_evals, order, budget)
-    state = colony.greedy_many(state, src, v, fv, allowed)
-    state = colony.update_best(state)
-
-    # Scout phase (eqs. 45-49): m distinct learning cases other than itself.
-    cases = learning_cases(bits, sn, config.m)  # [SN, m]
-    w = scout_weights(colony.fitness(state.f)[cases], _variant(config, params))
-    x_vir = transition(w, state.x[cases])
-    _, other = best_other(state.f)
-    phi = bits.uniform((sn, d), dtype, -1.0, 1.0)
+    # The iteration's words, in the order drawn: employed moves, roulette, onlooker
+    # moves, learning cases, scout phi.
+    n_propose = 2 * sn * d + 3 * sn
+    u_roulette = bits.window(n_propose, sn).uniform((sn,), dtype)
+    at_cases = 2 * n_propose + sn
+    bits.skip(n_bits(sn, d, m))
     bits.done()
-    new = colony.clip(scout_move(x_vir, state.x[other], phi), lower, upper)
-    f_new = colony.evaluate(objective, new, data)
-    fired = state.trials >= params.limit
-    rank = jnp.cumsum(fired, dtype=jnp.int32) - 1
-    fire = fired & colony.budget_mask(state.n_evals, rank, budget)
-    state = colony.replace(state, new, f_new, fire)
-    state = colony.update_best(state)
-    return state, jnp.sum(fire, dtype=jnp.int32)
+    variant = _variant(config, params)
+
+    def moves(state, p):
+        # p = 0: employed bees on their own sources (Algorithm 1); p = 1: onlookers on
+        # sources chosen by roulette (eq. 44). The leader is the current best.
+        leader = jnp.argmin(state.f)
+        src = jnp.where(p == 0, order, colony.roulette(u_roulette, colony.fitness(state.f)))
+        words = bits.window((n_propose + sn) * p, n_propose)
+        v = _propose(words, state.x, src, leader, omega, config, params)
+        return colony.clip(v, lower, upper), src
+
+    def scouts(state, p):
+        # Eqs. 45-49: m distinct learning cases other than itself, for every source.
+        del p
+        words = bits.window(at_cases, m * sn + sn * d)
+        cases = learning_cases(words, sn, m)  # [SN, m]
+        w = scout_weights(colony.fitness(state.f)[cases], variant)
+        x_vir = transition(w, state.x[cases])
+        _, other = best_other(state.f)
+        phi = words.uniform((sn, d), dtype, -1.0, 1.0)
+        words.done()
+        return colony.clip(scout_move(x_vir, state.x[other], phi), lower, upper), order
+
+    def phase(state, p):
+        v, src = lax.cond(p == 2, scouts, moves, state, p)
+        fv = colony.evaluate(objective, v, data)
+        kept = colony.greedy_many(state, src, v, fv,
+                                  colony.budget_mask(state.n_evals, order, budget))
+        fired = state.trials >= params.limit
+        rank = jnp.cumsum(fired, dtype=jnp.int32) - 1
+        fire = fired & colony.budget_mask(state.n_evals, rank, budget)
+        restarted = colony.replace(state, v, fv, fire)
+        state = jax.tree_util.tree_map(lambda a, b: jnp.where(p == 2, a, b), restarted, kept)
+        best = colony.update_best(state)  # after the onlookers and after the scouts
+        state = state._replace(best_x=jnp.where(p > 0, best.best_x, state.best_x),
+                               best_f=jnp.where(p > 0, best.best_f, state.best_f))
+        return state, jnp.where(p == 2, jnp.sum(fire, dtype=jnp.int32), 0)
+
+    state, n_scouts = lax.scan(phase, state, jnp.arange(3, dtype=jnp.int32))
+    return state, n_scouts[2]
 
 
 def run(
