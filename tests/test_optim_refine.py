@@ -89,3 +89,28 @@ def test_refine_composition_improves_colony(name, key):
     assert int(r.n_grads) == 50
     np.testing.assert_allclose(float(r.best_f), float(testfns.rosenbrock(r.best_x, SHIFT)),
                                rtol=1e-5)
+
+
+def test_colony_x_is_where_the_refinement_started(key):
+    """``colony_x`` / ``colony_f``: the plain entry's result for the same colony (the
+    refinement's budget taken out of ``max_evals``, the scan length of the whole
+    budget), then refined by ``optim.refine`` from it; without refinement, the best."""
+    lo, hi = testfns.box("rosenbrock", D)
+    cfg = dict(colony_size=10, refine_lr=1e-3)
+    keys = jax.random.split(key, 3)
+    r = optim.solve_many("cts-abc-anchored+refine", keys, testfns.rosenbrock, lo, hi,
+                         data=SHIFT, max_evals=600, refine_steps=40, **cfg)
+    n_iter = r.info.best_f.shape[1]
+    plain = optim.solve_many("cts-abc-anchored", keys, testfns.rosenbrock, lo, hi, data=SHIFT,
+                             max_evals=560, max_iter=n_iter, colony_size=10)
+    np.testing.assert_array_equal(np.asarray(r.colony_x), np.asarray(plain.best_x))
+    np.testing.assert_array_equal(np.asarray(r.colony_f), np.asarray(plain.best_f))
+    np.testing.assert_array_equal(np.asarray(r.colony_f), np.asarray(r.history[:, n_iter - 1]))
+    for i in range(3):
+        np.testing.assert_allclose(float(r.colony_f[i]),
+                                   float(testfns.rosenbrock(r.colony_x[i], SHIFT)), rtol=1e-5)
+        assert float(r.best_f[i]) <= float(r.colony_f[i])
+    one = optim.refine(testfns.rosenbrock, r.colony_x[0], lo, hi, steps=40, data=SHIFT,
+                       lr=1e-3)
+    np.testing.assert_allclose(np.asarray(one.x), np.asarray(r.best_x[0]), rtol=1e-5, atol=1e-6)
+    np.testing.assert_array_equal(np.asarray(plain.colony_x), np.asarray(plain.best_x))

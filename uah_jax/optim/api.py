@@ -58,6 +58,10 @@ class Result(NamedTuple):
         converged_at: ``[]`` int32 iterations to converge: the first (1-based) ``t`` with
             ``history[t-1] <= final + rtol |final| + atol`` (paper Tables 5-6).
         info: the colony's per-iteration :class:`~uah_jax.optim.colony.Info`, ``[n_iter]``.
+        colony_x: ``[D]`` the colony's best position: where a ``+refine`` entry's
+            refinement started (``best_x`` is where it ended); ``best_x`` itself for
+            an entry without refinement.
+        colony_f: ``[]`` its objective value (``history[n_iter - 1]``).
     """
 
     best_x: Array
@@ -67,6 +71,8 @@ class Result(NamedTuple):
     n_grads: Array
     converged_at: Array
     info: Info
+    colony_x: Array
+    colony_f: Array
 
 
 @dataclasses.dataclass(frozen=True)
@@ -166,7 +172,8 @@ def _colony_core(key, lower, upper, data, nums: _Numbers, *, objective, smooth,
                              nums.budget, static.init)
     history = info.best_f
     return Result(state.best_x, state.best_f, history, state.n_evals,
-                  jnp.zeros((), jnp.int32), converged_at(history, nums.rtol, nums.atol), info)
+                  jnp.zeros((), jnp.int32), converged_at(history, nums.rtol, nums.atol), info,
+                  state.best_x, state.best_f)
 
 
 def _refine_numbers(nums: _Numbers) -> _Numbers:
@@ -184,7 +191,8 @@ def _refine_core(r: Result, lower, upper, data, nums: _Numbers, *, objective, sm
                     nums.temps)
     history = jnp.concatenate([r.history, f.history])
     return Result(f.x, f.f, history, r.n_evals + f.n_evals, f.n_grads,
-                  converged_at(history, nums.rtol, nums.atol), r.info)
+                  converged_at(history, nums.rtol, nums.atol), r.info, r.colony_x,
+                  r.colony_f)
 
 
 def _colony_part(kw: dict, nums: _Numbers) -> tuple[dict, _Numbers, dict | None]:
