@@ -165,7 +165,7 @@ def measure(problem, batch, single, keys, repeats):
         t0 = time.perf_counter()
         _block(single(keys[(i + 1) % keys.shape[0]]))
         ts.append(time.perf_counter() - t0)
-    a = jax.jit(jax.vmap(uah_jax.assess, in_axes=(None, 0)))(problem, E)
+    a = uah_jax.assess_many(problem, E)
     return a, np.asarray(n_evals), per_seed, statistics.median(ts)
 
 

@@ -128,3 +128,22 @@ def test_vmap_and_padding(scenario):
 def test_bad_shape_raises(problem):
     with pytest.raises(ValueError, match="`E` must have shape"):
         uah_jax.assess(problem, jnp.zeros(3))
+
+
+def test_assess_many_is_assess_per_path_and_checks_its_input(scenario, problem):
+    Es = jnp.stack([jnp.asarray(f(scenario), jnp.float32) for f in PATHS.values()])
+    many = uah_jax.assess_many(problem, Es)
+    for i, (name, E) in enumerate(zip(PATHS, Es)):
+        r = ref_assess(scenario, E, N, M)
+        assert (bool(many.feasible[i]), bool(many.clear[i])) == EXPECT[name]
+        assert bool(many.success[i]) == all(EXPECT[name])
+        np.testing.assert_array_equal(np.asarray(many.intrusions[i]), r["intrusions"])
+        assert int(many.collisions[i]) == r["collisions"]
+        one = uah_jax.assess(problem, E)
+        np.testing.assert_allclose(float(many.cost[i]), float(one.cost), rtol=1e-6)
+    with pytest.raises(ValueError, match=r"\[B, 24\]"):
+        uah_jax.assess_many(problem, Es[0])
+    with pytest.raises(ValueError, match=r"\[B, 24\]"):
+        uah_jax.assess_many(problem, Es[:, :-1])
+    with pytest.raises(TypeError, match="must be a Problem"):
+        uah_jax.assess_many(scenario, Es)

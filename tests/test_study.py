@@ -216,13 +216,13 @@ def test_cli_bench_user_errors_are_one_line(tmp_path):
 
 
 def test_cells_of_a_problem_share_one_compiled_assessment(tiny):
-    from uah_jax.study import runner
+    from uah_jax.plan import _assess
 
-    before = runner._batch_assess()._cache_size()
+    before = _assess._assess_many._cache_size()
     assert before >= 1  # the tiny study's map1 cells were assessed
     again = study.run(["map1"], ALGOS, out=None, progress=None, pictures=False, **TINY)
     assert set(again.cells["map1"]) == set(ALGOS)
-    assert runner._batch_assess()._cache_size() == before  # no new program per cell
+    assert _assess._assess_many._cache_size() == before  # no new program per cell
 
 
 AUTO = textwrap.dedent("""

@@ -17,7 +17,7 @@ from uah_jax.cost import (
 )
 from uah_jax.geo import Geo, export
 from uah_jax.mission import Mission, evaluate_plans, fly
-from uah_jax.plan import Assessment, PlanResult, assess, plan_path, plan_paths
+from uah_jax.plan import Assessment, PlanResult, assess, assess_many, plan_path, plan_paths
 from uah_jax.scenario import (
     CostParams,
     MotionParams,
@@ -52,7 +52,7 @@ __all__ = [
     "Problem", "make_problem", "decode", "CostTerms", "cost_terms", "path_cost",
     "smooth_cost_terms", "smooth_path_cost", "path_objective", "smooth_path_objective",
     "straight_line",
-    "Assessment", "assess", "PlanResult", "plan_path", "plan_paths",
+    "Assessment", "assess", "assess_many", "PlanResult", "plan_path", "plan_paths",
     "mission", "fly", "Mission", "evaluate_plans",
     "geo", "Geo", "export", "NoFlyZone", "PolygonField", "StackedField", "scenario_field",
     "enable_compilation_cache",

@@ -5,7 +5,7 @@ decode to the paper's path E (eq. 1); ``plan_path`` / ``plan_paths`` are the rec
 planner (see ``docs/model.md``, "Planner extensions").
 """
 
-from uah_jax.plan._assess import Assessment, assess
+from uah_jax.plan._assess import Assessment, assess, assess_many
 from uah_jax.plan.encodings import (
     ALTITUDES,
     Encoded,
@@ -19,7 +19,7 @@ from uah_jax.plan.encodings import (
 from uah_jax.plan.planner import PlanConfig, PlanResult, plan_path, plan_paths
 
 __all__ = [
-    "Assessment", "assess", "ALTITUDES", "Encoded", "Encoding", "decode_theta", "encode",
-    "encoded_objective", "smooth_encoded_objective", "straight_e", "PlanConfig",
-    "PlanResult", "plan_path", "plan_paths",
+    "Assessment", "assess", "assess_many", "ALTITUDES", "Encoded", "Encoding",
+    "decode_theta", "encode", "encoded_objective", "smooth_encoded_objective", "straight_e",
+    "PlanConfig", "PlanResult", "plan_path", "plan_paths",
 ]

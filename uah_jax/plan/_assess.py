@@ -16,13 +16,14 @@ from __future__ import annotations
 
 from typing import NamedTuple
 
+import jax
 import jax.numpy as jnp
 from jax import lax
 
 from uah_jax.cost.problem import Problem
 from uah_jax.cost.terms import CostTerms, _samples, _terrain_height, _total, cost_terms
 
-__all__ = ["Assessment", "assess"]
+__all__ = ["Assessment", "assess", "assess_many"]
 
 
 class Assessment(NamedTuple):
@@ -110,3 +111,31 @@ def assess(problem: Problem, E) -> Assessment:
         success=feasible & clear, intrusions=intrusions, closest=closest,
         yaw_violations=yaw, pitch_violations=pitch, collisions=collisions,
     )
+
+
+@jax.jit
+def _assess_many(problem: Problem, E) -> Assessment:
+    return jax.vmap(assess, in_axes=(None, 0))(problem, E)
+
+
+def assess_many(problem: Problem, E) -> Assessment:
+    """:func:`assess` for a batch of paths ``E [B, 2n]``, compiled once per process.
+
+    One jitted ``vmap`` at module level: every caller with the same problem shapes and
+    ``B`` (a study's cells, a notebook looking at a study's paths) shares one compiled
+    program, where each ``jax.jit(jax.vmap(assess))`` of its own would compile again.
+
+    Returns:
+        :class:`Assessment` with a leading ``[B]`` axis on every field.
+
+    Raises:
+        TypeError: ``problem`` is not a :class:`~uah_jax.Problem`. ValueError: ``E`` is
+            not ``[B, 2n]``.
+    """
+    if not isinstance(problem, Problem):
+        raise TypeError(f"`problem` must be a Problem, got {type(problem).__name__}")
+    E = jnp.asarray(E)
+    if E.ndim != 2 or E.shape[1] != 2 * problem.n_waypoints:
+        raise ValueError(f"`E` must have shape [B, {2 * problem.n_waypoints}] (B paths of "
+                         f"n={problem.n_waypoints} waypoints), got {tuple(E.shape)}")
+    return _assess_many(problem, E)

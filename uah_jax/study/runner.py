@@ -20,7 +20,6 @@ the full lists finds every cell done and writes the combined tables.
 from __future__ import annotations
 
 import dataclasses
-import functools
 import hashlib
 import json
 import os
@@ -137,20 +136,10 @@ def _load_cell(out: Path, identity: dict) -> Cell | None:
     return Cell(identity["problem"], identity["algorithm"], identity, meta["summary"], arrays)
 
 
-@functools.cache
-def _batch_assess():
-    """``assess`` vmapped over paths and jitted once per process, so the cells of a
-    study (same problem and seeds) share one compiled program."""
-    import jax
-
-    import uah_jax
-
-    return jax.jit(jax.vmap(uah_jax.assess, in_axes=(None, 0)))
-
 
 def _compute_cell(problem, algorithm: str, keys, evals: int, identity: dict, devices,
                   chunk_size) -> Cell:
-    import jax
+    import uah_jax
 
     batch = _algos.run_algorithm(algorithm, problem, keys, evals, devices=devices,
                                  chunk_size=chunk_size)
@@ -159,7 +148,7 @@ def _compute_cell(problem, algorithm: str, keys, evals: int, identity: dict, dev
                   converged_at=batch.converged_at)
     success = None
     if problem.is_path:
-        a = _batch_assess()(problem.problem, jax.numpy.asarray(batch.best_x))
+        a = uah_jax.assess_many(problem.problem, batch.best_x)
         success = np.asarray(a.success)
         arrays["success"] = success
         arrays["feasible"] = np.asarray(a.feasible)
