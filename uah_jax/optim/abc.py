@@ -126,9 +126,11 @@ def step(
     candidate, which does not depend on the colony, is evaluated with each phase's
     batch (``SN + 1`` points). So the compiled program holds one copy of the objective
     for the whole iteration instead of three: on a path cost that is most of its
-    kernels, and compilation time follows the kernel count. Same draws, same
-    arithmetic, same results as the phases written out; the scout's point is
-    evaluated twice per iteration (counted once, when it fires).
+    kernels, and compilation time follows the kernel count. The draws and the
+    arithmetic are those of the phases written out one after the other (XLA may fuse a
+    cost's arithmetic differently in the two layouts, so on a path cost the results
+    agree to float rounding, not bit for bit). The scout's point is evaluated twice
+    per iteration and counted once, when it fires.
     """
     del t
     sn, d = state.x.shape

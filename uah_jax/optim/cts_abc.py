@@ -286,7 +286,9 @@ def step(
     folds them in (greedy selection, or the scouts' replacement). The compiled program
     so holds one copy of the objective per iteration instead of three: on a path cost
     that is most of its kernels, and compilation time follows the kernel count. The
-    draws and the arithmetic are those of the phases written out in order.
+    draws and the arithmetic are those of the phases written out in order (to float
+    rounding on a path cost, whose arithmetic XLA may fuse differently in the two
+    layouts).
     """
     sn, d = state.x.shape
     dtype = state.x.dtype
