@@ -185,9 +185,11 @@ def _state(f):
 
 
 def test_greedy_and_trials():
+    """One candidate per source (the employed bees: sources 0 .. SN-1)."""
     s = _state([5.0, 5.0, 5.0])
     v = -jnp.ones((3, 2))
-    out = colony.greedy(s, v, jnp.asarray([4.0, 6.0, 1.0]), jnp.asarray([True, True, False]))
+    out = colony.greedy_many(s, jnp.arange(3), v, jnp.asarray([4.0, 6.0, 1.0]),
+                             jnp.asarray([True, True, False]))
     np.testing.assert_array_equal(np.asarray(out.f), [4.0, 5.0, 5.0])
     np.testing.assert_array_equal(np.asarray(out.trials), [0, 3, 2])
     np.testing.assert_array_equal(np.asarray(out.x[0]), [-1.0, -1.0])
@@ -361,7 +363,8 @@ def test_roulette_skips_a_zero_fitness_source_at_u_zero():
 def test_greedy_keeps_the_source_on_a_tie():
     """Catches greedy selection written <= (a tie would reset the trial counter)."""
     s = _state([5.0, 5.0])
-    out = colony.greedy(s, -jnp.ones((2, 2)), jnp.asarray([5.0, 4.0]), jnp.ones(2, bool))
+    out = colony.greedy_many(s, jnp.arange(2), -jnp.ones((2, 2)), jnp.asarray([5.0, 4.0]),
+                             jnp.ones(2, bool))
     np.testing.assert_array_equal(np.asarray(out.trials), [3, 0])
     np.testing.assert_array_equal(np.asarray(out.x[0]), np.asarray(s.x[0]))
     out = colony.greedy_many(s, jnp.asarray([0, 0]), -jnp.ones((2, 2)), jnp.asarray([5.0, 5.0]),

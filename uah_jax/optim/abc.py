@@ -140,8 +140,6 @@ def step(
     # onlooker move, scout.
     u_roulette = bits.window(3 * sn, sn).uniform((sn,), state.x.dtype)
     u_scout = bits.window(7 * sn, d).uniform((1, d), state.x.dtype)
-    bits.skip(n_bits(sn, d))
-    bits.done()
     new = lower[None, :] + u_scout * (upper - lower)[None, :]
 
     def phase(state, p):

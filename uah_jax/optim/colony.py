@@ -180,17 +180,11 @@ class Bits:
     def window(self, start: Any, size: int) -> Bits:
         """Words ``start .. start + size - 1`` as a :class:`Bits` of their own, drawn
         from in order like this one. ``start`` may be traced (a phase index in a
-        ``lax.scan``); ``size`` is static. A window does not count as drawn here: the
-        caller lays the iteration's words out and calls :meth:`skip` for them."""
+        ``lax.scan``); ``size`` is static. The caller lays the iteration's words out;
+        a window does not count as drawn from this one."""
         if isinstance(start, int) and not 0 <= start <= self._n - size:
             raise RuntimeError(f"Bits: window [{start}, {start + size}) outside {self._n} words")
         return Bits._of(lax.dynamic_slice_in_dim(self._bits, start, size))
-
-    def skip(self, size: int) -> None:
-        """Count ``size`` words as drawn (those read through :meth:`window`)."""
-        if self._pos + size > self._n:
-            raise RuntimeError(f"Bits: asked for {self._pos + size} words, drew {self._n}")
-        self._pos += size
 
     def _take(self, shape: tuple[int, ...]) -> Array:
         size = 1
@@ -239,28 +233,11 @@ def budget_mask(n_evals: Array, order: Array, budget: Any) -> Array:
 # ------------------------------------------------------------------------------ phases
 
 
-def greedy(state: ColonyState, v: Array, fv: Array, allowed: Array) -> ColonyState:
-    """One candidate per source (employed bees): keep the better, count failures.
-
-    Args:
-        state: colony.
-        v: ``[SN, D]`` candidates, ``v[i]`` for source ``i``.
-        fv: ``[SN]`` their objective values.
-        allowed: ``[SN]`` bool, False for candidates beyond the budget (ignored).
-    """
-    better = allowed & (fv < state.f)
-    return state._replace(
-        x=jnp.where(better[:, None], v, state.x),
-        f=jnp.where(better, fv, state.f),
-        trials=jnp.where(better, 0, state.trials + allowed.astype(jnp.int32)),
-        n_evals=state.n_evals + jnp.sum(allowed, dtype=jnp.int32),
-    )
-
-
 def greedy_many(
     state: ColonyState, src: Array, v: Array, fv: Array, allowed: Array
 ) -> ColonyState:
-    """Many candidates per source (onlooker bees).
+    """Greedy selection of candidates for the sources ``src`` (``src = 0 .. SN-1``: the
+    employed bees, one candidate per source; roulette picks: the onlookers).
 
     Args:
         state: colony.

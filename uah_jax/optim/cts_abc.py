@@ -301,8 +301,6 @@ def step(
     n_propose = 2 * sn * d + 3 * sn
     u_roulette = bits.window(n_propose, sn).uniform((sn,), dtype)
     at_cases = 2 * n_propose + sn
-    bits.skip(n_bits(sn, d, m))
-    bits.done()
     variant = _variant(config, params)
 
     def moves(state, p):
