@@ -128,7 +128,13 @@ def _plan_core(key, problem: Problem, search_problem: Problem | None,
                            data=data, colony_size=cfg.colony_size, limit=cfg.limit,
                            max_evals=per_run)
 
-    runs = jax.vmap(run)(jax.random.split(k_glob, cfg.restarts))
+    k_runs = jax.random.split(k_glob, cfg.restarts)
+    if cfg.restarts == 1:
+        # One colony called directly: a vmap over one restart traces the colony twice
+        # and leaves layout copies in its loops (twice the run time on a CPU)
+        runs = jax.tree_util.tree_map(lambda a: a[None], run(k_runs[0]))
+    else:
+        runs = jax.vmap(run)(k_runs)
     best = jnp.argmin(runs.best_f)
     E = decode_theta(runs.best_x[best], data)
     f = runs.best_f[best]
