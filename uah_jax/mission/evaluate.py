@@ -69,18 +69,23 @@ def evaluate_plans(world_keys, scenario: Scenario, plans, *, control_slices: int
     terrain = scenario.terrain_model()
     slots = threat_slots(scenario)
     zones = polygon_field(scenario) if scenario.zones else None
+    paths = [_path(wps) for wps in plans]
+    steps = [int(math.ceil(p.length / v / cdt - 1e-9)) for p in paths]
+    # One realisation of the worlds for all plans, at least as long as the forecast
+    # horizon: step m of a world depends on m only, so a longer track starts with the
+    # shorter one, and every plan of a scenario reuses one compiled program.
+    n_steps = control_slices * max([int(math.ceil(horizon / cdt - 1e-9))] + steps)
+    xy = _world.world_tracks(world_keys, init, params, terrain,
+                             n_steps=n_steps)  # [B, K, n_steps + 1, 2]
     out = []
-    for wps in plans:
-        path = _path(wps)
+    for path, j in zip(paths, steps):
         t_arr = path.length / v
-        j = int(math.ceil(t_arr / cdt - 1e-9))
         times = np.concatenate([np.arange(j) * cdt, [t_arr]])
         pts = path.at(v * times)
-        xy = _world.world_tracks(world_keys, init, params, terrain,
-                                 n_steps=j * control_slices)  # [B, K, j*cs + 1, 2]
         idx = np.arange(j) * control_slices
         frac = (t_arr - (j - 1) * cdt) / cdt
-        last = (1 - frac) * xy[:, :, (j - 1) * control_slices] + frac * xy[:, :, -1]
+        end = xy[:, :, j * control_slices]
+        last = (1 - frac) * xy[:, :, (j - 1) * control_slices] + frac * end
         txy = jnp.concatenate([xy[:, :, idx], last[:, :, None]], axis=2)
         e = jax.device_get(_batched_exposure(times, pts, txy, slots.radius, slots.active,
                                                   zones))
