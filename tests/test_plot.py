@@ -14,6 +14,7 @@ from types import SimpleNamespace
 import jax
 import numpy as np
 import pytest
+from matplotlib.colors import LogNorm
 
 import uah_jax
 from uah_jax.plot import (
@@ -166,6 +167,31 @@ def test_diffusion_picture_shows_the_given_probabilities():
         np.testing.assert_array_equal(im.get_array(), prob[k, [0, 3, 6][s]])
     titles = [a.get_title() for a in fig.axes[:3]]
     assert titles == ["t = 0 min", "t = 18 min", "t = 36 min"]
+    for k in range(2):  # a log scale per row: its largest value down 4 decades
+        peak = prob[k, [0, 3, 6]].max()
+        for im in images[3 * k: 3 * k + 3]:
+            assert isinstance(im.norm, LogNorm)
+            np.testing.assert_allclose([im.norm.vmin, im.norm.vmax], [peak * 1e-4, peak])
+
+
+def test_diffusion_picture_scales():
+    prob = np.zeros((1, 3, 31, 41))
+    prob[0, 0, 15, 20] = 1.0  # a point, then a spread of 1 % per node
+    prob[0, 1:, 10:21, 15:26] = 0.01
+    with no_jax():
+        fig = plot_diffusion_sequence(prob, np.arange(3.0), EXTENT, n_times=3, decades=1)
+    ims = [a.get_images()[0] for a in fig.axes if a.get_images()]
+    # 1 % of the peak is one decade down: shown (above the lowest colour), zeros masked
+    assert ims[1].norm(0.01) == pytest.approx(0.0) and ims[1].norm(1.0) == pytest.approx(1.0)
+    assert np.ma.is_masked(ims[1].norm(np.ma.masked_less_equal(prob[0, 1], 0)))
+    x0, x1 = fig.axes[0].get_xlim()
+    assert x0 <= 15.0 and x1 >= 25.0 and x1 - x0 < 40.0  # zoomed on the visible nodes
+    with no_jax():
+        fig = plot_diffusion_sequence(prob, np.arange(3.0), EXTENT, n_times=3, decades=None)
+    im = fig.axes[1].get_images()[0]
+    assert not isinstance(im.norm, LogNorm) and (im.norm.vmin, im.norm.vmax) == (0.0, 1.0)
+    with pytest.raises(ValueError, match="decades"):
+        plot_diffusion_sequence(prob, np.arange(3.0), EXTENT, decades=0)
 
 
 def test_track_picture_draws_particle_tracks():

@@ -66,8 +66,14 @@ def _active(n, active):
 
 
 def plot_diffusion_sequence(prob, times, extent, *, n_times=5, kinds=None, active=None,
-                            title=None, fig=None):
+                            decades=4.0, title=None, fig=None):
     """Diffused probability of every threat at ``n_times`` times (paper Fig. 19).
+
+    The forecast starts as one node holding probability 1 and spreads over hundreds of
+    nodes of a few per cent each, so on a linear scale every later panel would look
+    empty: each row's colour scale is logarithmic, from the row's largest value down
+    ``decades`` powers of ten (smaller values, and zeros, take the lowest colour), and
+    each row is zoomed on the nodes inside that range.
 
     Args:
         prob: ``[K, S, H, W]`` probabilities per node.
@@ -76,12 +82,18 @@ def plot_diffusion_sequence(prob, times, extent, *, n_times=5, kinds=None, activ
         n_times: columns (evenly spaced slices, first and last included).
         kinds: ``[K]`` type names or codes (labels and colours).
         active: ``[K]`` bool; inactive (padded) threats are skipped.
+        decades: the colour scale's range in powers of ten (> 0); ``None``: a linear
+            scale from 0 to the row's largest value.
         title: figure title.
         fig: a figure to draw into (default: a new one).
 
     Returns:
         The matplotlib ``Figure``: one row of axes per active threat, one column per time.
     """
+    from matplotlib.colors import LogNorm, Normalize
+
+    if decades is not None and not float(decades) > 0:
+        raise ValueError(f"`decades` (={decades!r}) must be > 0 or None")
     plt = pyplot()
     prob = np.asarray(prob, np.float64)
     times = np.asarray(times, np.float64)
@@ -90,18 +102,25 @@ def plot_diffusion_sequence(prob, times, extent, *, n_times=5, kinds=None, activ
     if fig is None:
         fig = plt.figure(figsize=(2.6 * len(cols) + 1.2, 2.5 * len(k_all) + 0.8),
                          constrained_layout=True)
-    axes = fig.subplots(len(k_all), len(cols), squeeze=False)
+    axes = fig.subplots(len(k_all), len(cols), squeeze=False, sharex="row", sharey="row")
+    cmap = plt.get_cmap("magma_r")
+    cmap = cmap.with_extremes(bad=cmap(0.0))  # zeros on the log scale
     for r, k in enumerate(k_all):
-        win = _window(np.any(prob[k] > 0, axis=0), extent)
-        vmax = prob[k, cols].max()
+        vmax = float(prob[k, cols].max()) or 1.0
+        if decades is None:
+            norm, floor = Normalize(0.0, vmax), 0.0
+        else:
+            floor = vmax * 10.0 ** -float(decades)
+            norm = LogNorm(floor, vmax, clip=True)
+        win = _window(np.any(prob[k, cols] > floor, axis=0), extent)
         for c, s in enumerate(cols):
             ax = axes[r, c]
-            im = ax.imshow(prob[k, s], origin="lower", extent=extent, cmap="magma_r",
-                           vmin=0.0, vmax=vmax, interpolation="nearest")
+            im = ax.imshow(prob[k, s], origin="lower", extent=extent, cmap=cmap, norm=norm,
+                           interpolation="nearest")
             ax.set_xlim(win[0], win[1])
             ax.set_ylim(win[2], win[3])
             ax.set_aspect("equal")
-            ax.tick_params(labelsize=7)
+            ax.tick_params(labelsize=7, labelleft=c == 0)
             if r == 0:
                 ax.set_title(f"t = {times[s] * 60:.0f} min", fontsize=9)
             if c == 0:
