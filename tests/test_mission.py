@@ -17,6 +17,7 @@ from uah_jax.mission import (
     world_keys,
 )
 from uah_jax.mission import driver as _driver
+from uah_jax.mission import world as _world
 from uah_jax.scenario import MotionParams, MotionTable, Scenario, TerrainSpec, Threat
 from uah_jax.threats import _forecast
 
@@ -197,6 +198,22 @@ def test_evaluate_plans_sees_the_worlds_fly_sees():
     for m, i in zip(ms, (0, 3)):
         assert e["time_h"][i] == pytest.approx(m.exposure["time_h"], abs=1e-6)
         np.testing.assert_allclose(e["margin_km"][i], m.exposure["margin_km"], atol=1e-4)
+
+
+def test_evaluate_plans_shares_one_world_program_across_plan_lengths():
+    sc = tiny((Threat("gun", 30.0, 20.0, heading_deg=90, radius_km=8.0),))
+    wk = world_keys(1, 4)
+    straight = np.array([[2.0, 30.0, 300.0], [30.0, 30.0, 300.0], [58.0, 30.0, 300.0]])
+    detour = np.array([[2.0, 30.0, 300.0], [30.0, 50.0, 300.0], [58.0, 30.0, 300.0]])
+    alone = [evaluate_plans(wk, sc, [straight])[0]]
+    n0 = _world.world_tracks._cache_size()
+    alone.append(evaluate_plans(wk, sc, [detour])[0])
+    assert alone[1]["length_km"] > alone[0]["length_km"] + 10.0  # more control steps
+    both = evaluate_plans(wk, sc, [straight, detour])
+    assert _world.world_tracks._cache_size() == n0  # the longer plan compiled nothing
+    for a, b in zip(both, alone):
+        for name in ("time_h", "distance_km", "margin_km"):
+            np.testing.assert_array_equal(a[name], b[name])
 
 
 @pytest.mark.parametrize("kw, match", [
