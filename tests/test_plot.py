@@ -179,13 +179,16 @@ def test_diffusion_picture_scales():
     prob[0, 0, 15, 20] = 1.0  # a point, then a spread of 1 % per node
     prob[0, 1:, 10:21, 15:26] = 0.01
     with no_jax():
-        fig = plot_diffusion_sequence(prob, np.arange(3.0), EXTENT, n_times=3, decades=1)
+        fig = plot_diffusion_sequence(prob, np.arange(3.0), EXTENT, n_times=3, decades=2.5)
     ims = [a.get_images()[0] for a in fig.axes if a.get_images()]
-    # 1 % of the peak is one decade down: shown (above the lowest colour), zeros masked
-    assert ims[1].norm(0.01) == pytest.approx(0.0) and ims[1].norm(1.0) == pytest.approx(1.0)
-    assert np.ma.is_masked(ims[1].norm(np.ma.masked_less_equal(prob[0, 1], 0)))
-    x0, x1 = fig.axes[0].get_xlim()
-    assert x0 <= 15.0 and x1 >= 25.0 and x1 - x0 < 40.0  # zoomed on the visible nodes
+    # 1 % is two decades below the peak, half a decade above the floor 10**-2.5: 0.5 / 2.5
+    assert ims[1].norm(0.01) == pytest.approx(0.2) and ims[1].norm(1.0) == pytest.approx(1.0)
+    assert ims[1].norm(1e-3) == pytest.approx(0.0)  # below the floor: the lowest colour
+    # zoomed on the visible nodes x = 15..25 km (centre 20, half width 5 + 4 km margin)
+    np.testing.assert_allclose(fig.axes[0].get_xlim(), (11.0, 29.0))
+    with no_jax():
+        fig = plot_diffusion_sequence(prob, np.arange(3.0), EXTENT, n_times=3, decades=1)
+    assert fig.axes[1].get_images()[0].norm(0.01) == pytest.approx(0.0)  # floor 0.1
     with no_jax():
         fig = plot_diffusion_sequence(prob, np.arange(3.0), EXTENT, n_times=3, decades=None)
     im = fig.axes[1].get_images()[0]

@@ -130,8 +130,9 @@ def _plan_core(key, problem: Problem, search_problem: Problem | None,
 
     k_runs = jax.random.split(k_glob, cfg.restarts)
     if cfg.restarts == 1:
-        # One colony called directly: a vmap over one restart traces the colony twice
-        # and leaves layout copies in its loops (twice the run time on a CPU)
+        # One colony called directly: a vmap over one restart batches the colony's
+        # program once more (slower tracing) and leaves layout copies in its loops
+        # (plan_paths ran 2-3x slower on a CPU)
         runs = jax.tree_util.tree_map(lambda a: a[None], run(k_runs[0]))
     else:
         runs = jax.vmap(run)(k_runs)
