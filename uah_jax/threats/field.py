@@ -16,6 +16,13 @@ height in m; threats first so that the long point axis is the minor, vectorised 
 a threat field. The cost calls only that, so it never cares which kind it
 gets: :class:`StaticField` (threats that do not move: analytic distance to a point, a few
 flops) here, and the gridded forecast field of :mod:`uah_jax.threats._forecast`.
+A field may also offer ``segment_min(ax, ay, ta, bx, by, tb) -> [K, M]``, the exact
+smallest distance from each straight segment (flown from time ``ta`` to ``tb``) to each
+threat; :func:`uah_jax.assess` judges the whole flown path with it (fields without it are
+read on a fine subdivision, :func:`uah_jax.segments.sampled_min`). A field whose
+``segment_min`` is about as cheap as ``sample`` says so with a class attribute
+``cheap_segment_min = True``; the planner's objective then charges exact segment
+intrusions on every evaluation.
 Squared distances are returned because the cost compares ``d_b <= R_max`` as
 ``d_b^2 <= R_max^2`` and needs ``1/d_b`` as one ``rsqrt``.
 """
@@ -67,6 +74,20 @@ class StaticField(NamedTuple):
         dy = y[None, :] - self.xy[:, 1:2]
         dist2 = dx * dx + dy * dy
         return dist2, jnp.broadcast_to(self.height[:, None], dist2.shape)
+
+    #: ``segment_min`` costs about as much as ``sample`` at one point per segment, so
+    #: the planner's objective can afford it on every evaluation.
+    cheap_segment_min = True
+
+    def segment_min(self, ax, ay, ta, bx, by, tb):
+        """Exact smallest distance (km) from each segment ``a -> b [M]`` to each threat,
+        by the closest point on the segment: ``[K, M]``; the times are unused."""
+        del ta, tb
+        ex, ey = (bx - ax)[None, :], (by - ay)[None, :]
+        px, py = self.xy[:, 0:1] - ax[None, :], self.xy[:, 1:2] - ay[None, :]
+        l2 = ex * ex + ey * ey
+        s = jnp.clip((px * ex + py * ey) / jnp.where(l2 > 0, l2, 1.0), 0.0, 1.0)
+        return jnp.hypot(px - s * ex, py - s * ey)
 
 
 def static_field(scenario, pad_to: int | None = None) -> StaticField:

@@ -29,6 +29,8 @@ from typing import NamedTuple
 import jax.numpy as jnp
 import numpy as np
 
+from uah_jax.segments import grid_segment_min
+
 __all__ = ["GridField", "GridColumns", "FAR_KM", "COLUMNS_MAX_BYTES", "field_columns",
            "sample_field"]
 
@@ -80,6 +82,22 @@ class GridField(NamedTuple):
         val = top + fv_ * (bot - top)  # [P, K, 2]
         d = val[..., 0].T  # [K, P]: threats first, points minor (the cost's layout)
         return d * d, val[..., 1].T
+
+    def segment_min(self, ax, ay, ta, bx, by, tb):
+        """Exact smallest interpolated distance (km) from each segment ``a -> b [M]``,
+        flown from ``ta`` to ``tb``, to each threat's zone: ``[K, M]``.
+
+        Bilinear in space and linear in time, the distance along a segment is a cubic
+        between the crossings of grid lines and slice times
+        (:func:`uah_jax.segments.grid_segment_min`)."""
+        h, w, s, _, _ = self.table.shape
+
+        def dist(x, y, t):
+            return jnp.sqrt(jnp.maximum(self.sample(x, y, t)[0], 0.0))
+
+        return grid_segment_min(dist, ax, ay, ta, bx, by, tb,
+                                (self.x_min, self.y_min, self.inv_cell, h, w),
+                                (self.t0, self.inv_dt, s))
 
 
 def _slices(field: GridField, t):

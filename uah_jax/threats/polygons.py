@@ -31,9 +31,11 @@ import numpy as np
 
 from uah_jax.geo.rings import edges
 from uah_jax.scenario import Scenario
+from uah_jax.segments import field_segment_min
 from uah_jax.terrain import Terrain
 
-__all__ = ["PolygonField", "StackedField", "polygon_field", "polygon_d2", "zone_edges",
+__all__ = ["PolygonField", "StackedField", "polygon_field", "polygon_d2",
+           "segment_polygon_distance", "zone_edges",
            "stack_fields", "add_zones", "scenario_field"]
 
 
@@ -61,6 +63,14 @@ class PolygonField(NamedTuple):
         del t
         d2, qx, qy = polygon_d2(self.a, self.b, x, y)
         return d2, self.terrain.height(qx, qy)
+
+    cheap_segment_min = True
+
+    def segment_min(self, ax, ay, ta, bx, by, tb):
+        """Exact smallest distance (km) from each segment ``a -> b [M]`` to each zone:
+        ``[K, M]``; 0 where the segment enters the zone (the times are unused)."""
+        del ta, tb
+        return segment_polygon_distance(self.a, self.b, ax, ay, bx, by)
 
 
 def polygon_d2(a, b, x, y):
@@ -98,6 +108,49 @@ def polygon_d2(a, b, x, y):
     return d2, qx, qy
 
 
+def _point_segment_d2(px, py, ax, ay, bx, by):
+    ex, ey = bx - ax, by - ay
+    l2 = ex * ex + ey * ey
+    s = jnp.clip(((px - ax) * ex + (py - ay) * ey) / jnp.where(l2 > 0, l2, 1.0), 0.0, 1.0)
+    dx, dy = px - ax - s * ex, py - ay - s * ey
+    return dx * dx + dy * dy
+
+
+def segment_polygon_distance(a, b, ax, ay, bx, by):
+    """Exact horizontal distance from segments to polygons.
+
+    Two straight segments that do not cross are nearest at an end of one of them, so the
+    distance is the smallest of: each segment end to the polygon (0 inside, even-odd
+    rule, :func:`polygon_d2`) and each polygon vertex to the segment; a segment that
+    properly crosses an edge has distance 0.
+
+    Args:
+        a, b: ``[K, V, 2]`` edge end points of K zones, km (zero-length padding allowed).
+        ax, ay, bx, by: ``[M]`` segment ends, km.
+
+    Returns:
+        ``[K, M]`` km.
+    """
+    d2a = polygon_d2(a, b, ax, ay)[0]
+    d2b = polygon_d2(a, b, bx, by)[0]
+    ex0, ey0 = a[..., 0:1], a[..., 1:2]  # [K, V, 1]
+    ex1, ey1 = b[..., 0:1], b[..., 1:2]
+    sx0, sy0, sx1, sy1 = (v[None, None, :] for v in (ax, ay, bx, by))  # [1, 1, M]
+    d2v = jnp.minimum(_point_segment_d2(ex0, ey0, sx0, sy0, sx1, sy1),
+                      _point_segment_d2(ex1, ey1, sx0, sy0, sx1, sy1))  # [K, V, M]
+
+    def orient(px, py, qx, qy, rx, ry):
+        return (qx - px) * (ry - py) - (qy - py) * (rx - px)
+
+    o1 = orient(sx0, sy0, sx1, sy1, ex0, ey0)
+    o2 = orient(sx0, sy0, sx1, sy1, ex1, ey1)
+    o3 = orient(ex0, ey0, ex1, ey1, sx0, sy0)
+    o4 = orient(ex0, ey0, ex1, ey1, sx1, sy1)
+    cross = jnp.any((o1 * o2 < 0) & (o3 * o4 < 0), axis=1)  # [K, M]
+    d2 = jnp.minimum(jnp.minimum(d2a, d2b), jnp.min(d2v, axis=1))
+    return jnp.where(cross, 0.0, jnp.sqrt(d2))
+
+
 class StackedField(NamedTuple):
     """Several threat fields side by side on the threat axis (their K's add up).
 
@@ -125,6 +178,15 @@ class StackedField(NamedTuple):
         out = [f.sample(x, y, t) for f in self.fields]
         return (jnp.concatenate([d for d, _ in out], axis=0),
                 jnp.concatenate([h for _, h in out], axis=0))
+
+    @property
+    def cheap_segment_min(self):
+        return all(getattr(f, "cheap_segment_min", False) for f in self.fields)
+
+    def segment_min(self, ax, ay, ta, bx, by, tb):
+        """Each field's per-segment distance, concatenated: ``[sum K, M]`` km."""
+        return jnp.concatenate([field_segment_min(f, ax, ay, ta, bx, by, tb)
+                                for f in self.fields], axis=0)
 
 
 def stack_fields(*fields) -> StackedField:
