@@ -111,3 +111,105 @@ def ref_total(scenario, terms) -> float:
     c = scenario.cost
     return (c.w1 * terms["f1"] + c.w2 * terms["f2"] + c.w3 * terms["f3"]
             + terms["g1"] + terms["g2"] + terms["g3"])
+
+
+# --- Whole-path dense reference -----------------------------------------------------
+
+
+def ref_waypoints(scenario_start, scenario_target, E, n: int) -> np.ndarray:
+    """``[n+2, 3]`` S, p_1..p_n, T of eq. 1 (x of p_k at k/(n+1) of the way), float64."""
+    E = np.asarray(E, np.float64)
+    S = np.asarray(scenario_start, np.float64)
+    T = np.asarray(scenario_target, np.float64)
+    wps = [S]
+    for k in range(1, n + 1):
+        wps.append(np.array([S[0] + k * (T[0] - S[0]) / (n + 1), E[k - 1], E[n + k - 1]]))
+    wps.append(T)
+    return np.stack(wps)
+
+
+def _bilinear_many(h, cell, x0, y0, x, y):
+    return np.array([bilinear_ref(h, cell, x0, y0, float(a), float(b)) for a, b in zip(x, y)])
+
+
+def ref_point_polygon_distance(rings, x: float, y: float) -> float:
+    """Distance (km) from a point to a polygon given as closed rings (0 inside, even-odd)."""
+    inside = False
+    best = math.inf
+    for ring in rings:
+        r = np.asarray(ring, np.float64)
+        for (ax, ay), (bx, by) in zip(r[:-1], r[1:]):
+            if (ay > y) != (by > y) and x < ax + (y - ay) * (bx - ax) / (by - ay):
+                inside = not inside
+            ex, ey = bx - ax, by - ay
+            l2 = ex * ex + ey * ey
+            s = 0.0 if l2 == 0 else min(max(((x - ax) * ex + (y - ay) * ey) / l2, 0.0), 1.0)
+            best = min(best, math.hypot(x - ax - s * ex, y - ay - s * ey))
+    return 0.0 if inside else best
+
+
+def ref_grid_distance(table, t0, dt, x0, y0, cell, x: float, y: float, t: float):
+    """``[K]`` distances of a ``[H, W, S, K, 2]`` forecast table at one point: bilinear
+    in space, linear in time, clamped at the border and at the first and last slice."""
+    n_s = table.shape[2]
+    u = min(max((t - t0) / dt, 0.0), n_s - 1.0)
+    s0 = min(int(math.floor(u)), max(n_s - 2, 0))
+    fs = u - s0
+    out = []
+    for k in range(table.shape[3]):
+        a = table[:, :, s0, k, 0].astype(np.float64)
+        v = bilinear_ref(a, cell, x0, y0, x, y)
+        if n_s > 1:
+            b = table[:, :, s0 + 1, k, 0].astype(np.float64)
+            v = (1 - fs) * v + fs * bilinear_ref(b, cell, x0, y0, x, y)
+        out.append(v)
+    return np.array(out)
+
+
+def ref_dense_check(heights, cell, x0, y0, wps, h_safe, speed_kmh, t0, distance=None,
+                    radius=(), step_km=None):
+    """The whole flown path checked densely, independently of the library.
+
+    Every segment of the waypoints ``wps [n+2, 3]`` is walked in equal steps of at most
+    ``step_km`` (default half a terrain cell), ends included; each point is timed at the
+    constant speed from ``t0`` at S. Terrain: the bilinear height (:func:`bilinear_ref`);
+    the first segment may start, and the last end, as far below H_safe as S and T are,
+    the allowance shrinking linearly. Threats: ``distance(x, y, t) -> [K]`` km.
+
+    Returns:
+        dict with ``clearance [n+1]`` (smallest z - H - H_safe - allowance per segment,
+        m), ``closest [K]`` (smallest distance - R_max, km; empty without threats),
+        ``safe`` (bool: clearance >= -1 cm everywhere and every distance > R_max).
+    """
+    heights = np.asarray(heights, np.float64)
+    wps = np.asarray(wps, np.float64)
+    step = 0.5 * cell if step_km is None else step_km
+    radius = np.asarray(radius, np.float64)
+    h_s = bilinear_ref(heights, cell, x0, y0, wps[0, 0], wps[0, 1])
+    h_t = bilinear_ref(heights, cell, x0, y0, wps[-1, 0], wps[-1, 1])
+    short_s = min(wps[0, 2] - h_s - h_safe, 0.0)
+    short_t = min(wps[-1, 2] - h_t - h_safe, 0.0)
+    n1 = len(wps) - 1
+    clearance = np.zeros(n1)
+    closest = np.full(radius.shape, math.inf)
+    t = t0
+    for k in range(n1):
+        a, b = wps[k], wps[k + 1]
+        length = math.sqrt((b[0] - a[0]) ** 2 + (b[1] - a[1]) ** 2 + ((b[2] - a[2]) / 1e3) ** 2)
+        steps = max(1, math.ceil(math.hypot(b[0] - a[0], b[1] - a[1]) / step))
+        s = np.linspace(0.0, 1.0, steps + 1)
+        x, y, z = a[0] + s * (b[0] - a[0]), a[1] + s * (b[1] - a[1]), a[2] + s * (b[2] - a[2])
+        floor = np.zeros_like(s)
+        if k == 0:
+            floor += (1 - s) * short_s
+        if k == n1 - 1:
+            floor += s * short_t
+        above = z - _bilinear_many(heights, cell, x0, y0, x, y) - h_safe - floor
+        clearance[k] = above.min()
+        if distance is not None and radius.size:
+            for xi, yi, si in zip(x, y, s):
+                d = np.asarray(distance(xi, yi, t + si * length / speed_kmh))
+                closest = np.minimum(closest, d - radius)
+        t += length / speed_kmh
+    safe = bool(clearance.min() >= -1e-2) and bool(np.all(closest > 0))
+    return {"clearance": clearance, "closest": closest, "safe": safe}

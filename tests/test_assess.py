@@ -6,7 +6,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from reference import bilinear_ref, ref_terms, ref_total
+from reference import bilinear_ref, ref_dense_check, ref_terms, ref_total
 
 import uah_jax
 
@@ -24,7 +24,9 @@ def problem(scenario):
 
 
 def ref_assess(scenario, E, n, m):
-    """Independent verdicts: points by explicit interpolation, distances by hypot."""
+    """Independent verdicts: the sampled ones at the points by explicit interpolation,
+    the whole-path ones per segment (closest point by projection, terrain by a dense walk
+    every half cell), distances by hypot."""
     E = np.asarray(E, np.float64)
     h = np.asarray(scenario.heights(), np.float64)
     cell, x0, y0 = scenario.cell_km, scenario.bounds[0], scenario.bounds[2]
@@ -36,15 +38,27 @@ def ref_assess(scenario, E, n, m):
         for s in range(1, m + 1):
             pts.append(wps[k] + (s / (m + 1)) * (wps[k + 1] - wps[k]))
     threats = scenario.threats
-    intr = [sum(math.hypot(p[0] - t.x, p[1] - t.y) <= t.radius_km for p in pts)
-            for t in threats]
-    closest = [min(math.hypot(p[0] - t.x, p[1] - t.y) for p in pts) - t.radius_km
-               for t in threats]
-    coll = sum(p[2] < bilinear_ref(h, cell, x0, y0, p[0], p[1]) + scenario.uah.h_safe
-               for p in pts)
+    sampled_in = sum(math.hypot(p[0] - t.x, p[1] - t.y) <= t.radius_km
+                     for p in pts for t in threats)
+    sampled_coll = sum(p[2] < bilinear_ref(h, cell, x0, y0, p[0], p[1]) + scenario.uah.h_safe
+                       for p in pts)
+
+    def seg_dist(a, b, t):  # closest point of the horizontal segment a -> b
+        e = np.asarray(b[:2] - a[:2])
+        w = np.array([t.x, t.y]) - a[:2]
+        s = 0.0 if e @ e == 0 else min(max(float(w @ e) / float(e @ e), 0.0), 1.0)
+        return float(np.hypot(*(w - s * e)))
+
+    segs = list(zip(wps[:-1], wps[1:]))
+    intr = [sum(seg_dist(a, b, t) <= t.radius_km for a, b in segs) for t in threats]
+    closest = [min(seg_dist(a, b, t) for a, b in segs) - t.radius_km for t in threats]
+    dense = ref_dense_check(h, cell, x0, y0, np.stack(wps), scenario.uah.h_safe,
+                            scenario.uah.speed_kmh, 0.0)
+    coll = int(np.sum(dense["clearance"] < -1e-2))
     terms = ref_terms(scenario, E, n, m)
     c = scenario.cost
     return dict(intrusions=intr, closest=closest, collisions=coll,
+                sampled_clear=sampled_in == 0, sampled_collisions=sampled_coll,
                 yaw=round(terms["g1"] / c.lambda_yaw), pitch=round(terms["g2"] / c.lambda_pitch),
                 cost=ref_total(scenario, terms), terms=terms)
 
@@ -93,6 +107,9 @@ def test_assess_matches_numpy(scenario, problem, name):
     np.testing.assert_array_equal(np.asarray(a.intrusions), r["intrusions"])
     np.testing.assert_allclose(np.asarray(a.closest), r["closest"], atol=2e-3)
     assert int(a.collisions) == r["collisions"]
+    assert bool(a.sampled_clear) == r["sampled_clear"]
+    assert bool(a.sampled_feasible) == (r["sampled_collisions"] == 0 and r["yaw"] == 0
+                                        and r["pitch"] == 0)
     assert int(a.yaw_violations) == r["yaw"]
     assert int(a.pitch_violations) == r["pitch"]
     np.testing.assert_allclose(float(a.cost), r["cost"], rtol=2e-4)
