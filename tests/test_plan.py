@@ -44,13 +44,19 @@ def test_clear_on_every_seed(corridor):
 
 
 def test_deterministic_per_key_and_batch_equals_loop(corridor):
+    """Bit-exact per key; a batch agrees with the loop to float rounding. XLA fuses the
+    batched objective differently (a few of 200 random paths' J differ by ~1 ulp, with or
+    without whole_path), and a colony's comparisons can then branch: the plans agree in
+    J to 1e-3 and in position to well under a cell, not bit for bit."""
     keys = jax.random.split(jax.random.key(3), 3)
     batch = plan_paths(keys, corridor, **SMALL)
     for i in range(3):
         one = plan_path(keys[i], corridor, **SMALL)
         again = plan_path(keys[i], corridor, **SMALL)
         np.testing.assert_array_equal(np.asarray(one.E), np.asarray(again.E))
-        np.testing.assert_allclose(np.asarray(one.E), np.asarray(batch.E[i]), atol=1e-3)
+        np.testing.assert_allclose(float(one.cost), float(batch.cost[i]), rtol=1e-3)
+        np.testing.assert_allclose(np.asarray(one.E), np.asarray(batch.E[i]), atol=0.5)
+        assert bool(one.assessment.success) == bool(batch.assessment.success[i])
     assert not np.array_equal(np.asarray(batch.E[0]), np.asarray(batch.E[1]))
     chunked = plan_paths(keys, corridor, chunk_size=2, **SMALL)
     np.testing.assert_allclose(np.asarray(chunked.cost), np.asarray(batch.cost), rtol=1e-5)
@@ -69,11 +75,12 @@ def test_counts_with_every_stage(corridor):
 
 
 def test_options_off_is_the_papers_search(map1):
-    """Identity encoding (eq. 1's E, whole box) + abc, limit 5: the planner runs exactly
-    optim.solve on path_objective, from the first of its split keys."""
+    """Identity encoding (eq. 1's E, whole box) + abc, limit 5, the paper's sampled
+    reading (whole_path=False): the planner runs exactly optim.solve on path_objective,
+    from the first of its split keys."""
     key = jax.random.key(7)
     r = plan_path(key, map1, algorithm="abc", encoding=Encoding(0, "absolute"), limit=5,
-                  **SMALL)
+                  whole_path=False, **SMALL)
     k_glob, _ = jax.random.split(key)
     ref = optim.solve("abc", jax.random.split(k_glob, 1)[0], uah_jax.path_objective,
                       map1.lower, map1.upper, data=map1, limit=5, **SMALL)
@@ -94,13 +101,28 @@ def test_encodings(map1):
     thetas = jax.random.uniform(jax.random.key(0), (64, 5), minval=ter.lower, maxval=ter.upper)
     Es = jax.vmap(decode_theta, in_axes=(0, None))(thetas, ter)
     a = jax.vmap(uah_jax.assess, in_axes=(None, 0))(map1, Es)
-    assert int(jnp.sum(a.collisions)) == 0  # the terrain rule never collides
+    # The terrain rule never collides at the cost's points; between them only the end
+    # segments are held to the whole path, and lift_path repairs the rest exactly.
+    assert float(jnp.sum(a.terms.g3)) == 0.0
+    assert bool(jnp.all(a.clearance[:, [0, -1]] >= -1e-2))
+    lifted = jax.vmap(uah_jax.plan.lift_path, in_axes=(None, 0))(map1, Es)
+    assert int(jnp.sum(uah_jax.assess_many(map1, lifted).collisions)) == 0
     assert bool(jnp.all(Es[:, n:] <= map1.upper[None, n:]))
     local = encode(map1, Encoding(0, "terrain", 0.01), base=Es[0])
     np.testing.assert_allclose(np.asarray(decode_theta(jnp.zeros(n), local)),
                                np.asarray(Es[0]), rtol=1e-6)
+    # The objective is J plus w2 cv per segment inside a threat's R_max between samples
+    # (assess counts those segments) and nothing for the end segments here (they clear).
     f = jax.vmap(encoded_objective, in_axes=(0, None))(thetas, ter)
-    np.testing.assert_allclose(np.asarray(f), np.asarray(a.cost), rtol=1e-6)
+    cv = np.asarray(map1.cv)[np.asarray(map1.field.kind)]
+    extra = float(map1.weights[1]) * (np.asarray(a.intrusions) * cv[None, :]).sum(axis=1)
+    assert extra.max() > 0  # some random paths do clip a zone
+    np.testing.assert_allclose(np.asarray(f), np.asarray(a.cost) + extra, rtol=1e-6)
+    plain = encode(map1, Encoding(5, "terrain"), whole_path=False)
+    f0 = jax.vmap(encoded_objective, in_axes=(0, None))(thetas, plain)
+    E0 = jax.vmap(decode_theta, in_axes=(0, None))(thetas, plain)
+    np.testing.assert_allclose(np.asarray(f0), np.asarray(uah_jax.assess_many(map1, E0).cost),
+                               rtol=1e-6)
 
 
 def test_bad_options(corridor):

@@ -33,6 +33,7 @@ import numpy as np
 
 from uah_jax.cost.problem import Problem
 from uah_jax.cost.terms import _terrain_height, path_cost, smooth_path_cost
+from uah_jax.plan.lift import end_altitudes
 
 __all__ = ["Encoding", "Encoded", "encode", "decode_theta", "encoded_objective",
            "smooth_encoded_objective", "straight_e", "ALTITUDES"]
@@ -83,6 +84,9 @@ class Encoded:
         basis: ``[H, n]`` ``sin(h pi s_k)`` (``[0, n]`` when ``harmonics == 0``).
         lower, upper: ``[D]`` the box of theta.
         encoding: the static :class:`Encoding`.
+        ends: :class:`~uah_jax.plan.lift.EndAltitudes`, the lowest altitudes of p_1 and
+            p_n whose end segments clear the terrain along their whole length (``None``:
+            not used, the paper's sampled reading only).
     """
 
     problem: Problem
@@ -91,6 +95,7 @@ class Encoded:
     lower: Any
     upper: Any
     encoding: Encoding = Encoding()
+    ends: Any = None
 
     @property
     def dim(self) -> int:
@@ -98,7 +103,8 @@ class Encoded:
 
 
 jax.tree_util.register_dataclass(Encoded, data_fields=["problem", "base", "basis", "lower",
-                                                       "upper"], meta_fields=["encoding"])
+                                                       "upper", "ends"],
+                                 meta_fields=["encoding"])
 
 
 def straight_e(problem: Problem) -> jnp.ndarray:
@@ -109,13 +115,19 @@ def straight_e(problem: Problem) -> jnp.ndarray:
     return jnp.concatenate([s[1] + fr * (t[1] - s[1]), s[2] + fr * (t[2] - s[2])])
 
 
-def encode(problem: Problem, encoding: Encoding | None = None, base=None) -> Encoded:
+def encode(problem: Problem, encoding: Encoding | None = None, base=None,
+           whole_path: bool = True) -> Encoded:
     """The :class:`Encoded` problem (box and basis of ``theta``) for ``encoding``.
 
     Args:
         problem: a :class:`~uah_jax.Problem`.
         encoding: an :class:`Encoding`; default ``Encoding()`` (5 harmonics, terrain).
         base: ``[2n]`` path the offsets are added to; default the straight S-to-T line.
+        whole_path: tabulate the end segments' whole-path altitudes
+            (:func:`~uah_jax.plan.lift.end_altitudes`): the terrain rule raises p_1 and
+            p_n to them and the objective charges lambda_3 per end segment that cannot
+            clear the terrain anywhere along it. ``False``: the cost's sampled points
+            only (the paper's reading of eqs. 36–37).
 
     Returns:
         :class:`Encoded`; its ``lower``/``upper`` are the optimiser's box.
@@ -147,8 +159,9 @@ def encode(problem: Problem, encoding: Encoding | None = None, base=None) -> Enc
         else:
             parts_lo.append(lo[c * n:(c + 1) * n])
             parts_hi.append(hi[c * n:(c + 1) * n])
+    ends = end_altitudes(problem) if whole_path else None
     return Encoded(problem, base, jnp.asarray(basis).reshape(H, n),
-                   jnp.concatenate(parts_lo), jnp.concatenate(parts_hi), enc)
+                   jnp.concatenate(parts_lo), jnp.concatenate(parts_hi), enc, ends)
 
 
 def _terrain_altitude(problem: Problem, y):
@@ -193,15 +206,51 @@ def decode_theta(theta, data: Encoded) -> jnp.ndarray:
         return part
 
     y = jnp.clip(coord(0), p.lower[:n], p.upper[:n])
-    z = _terrain_altitude(p, y) if enc.altitude == "terrain" else coord(1)
+    if enc.altitude == "terrain":
+        z = _terrain_altitude(p, y)
+        if data.ends is not None:
+            z1, zn = data.ends.required(y[0], y[n - 1])
+            z = z.at[0].max(z1 + _REPAIR_MARGIN_M).at[n - 1].max(zn + _REPAIR_MARGIN_M)
+    else:
+        z = coord(1)
     return jnp.concatenate([y, jnp.clip(z, p.lower[n:], p.upper[n:])])
 
 
+def _whole_path_penalty(E, data: Encoded):
+    """What the sampled cost misses between its points (0 without ``data.ends``):
+    lambda_3 per end segment whose free end is below the altitude that clears the terrain
+    along it, and, for fields with a cheap exact ``segment_min`` (static threats, polygon
+    zones), w_2 cv per segment that comes within R_max of an active threat anywhere."""
+    if data.ends is None:
+        return 0.0
+    p = data.problem
+    n = p.n_waypoints
+    z1, zn = data.ends.required(E[0], E[n - 1])
+    bad = (E[n] < z1).astype(E.dtype) + (E[2 * n - 1] < zn).astype(E.dtype)
+    out = p.lambdas[2] * bad
+    fld = p.field
+    if getattr(fld, "cheap_segment_min", False):
+        wx = jnp.concatenate([p.start[:1], p.xs, p.target[:1]])
+        wy = jnp.concatenate([p.start[1:2], E[:n], p.target[1:2]])
+        zero = jnp.zeros((n + 1,), E.dtype)  # static fields: the times are unused
+        d = fld.segment_min(wx[:-1], wy[:-1], zero, wx[1:], wy[1:], zero)  # [K, n+1]
+        inside = (d <= fld.radius[:, None]) & fld.active[:, None]
+        cv = p.cv[fld.kind] * fld.active.astype(E.dtype)
+        out = out + p.weights[1] * jnp.sum(cv * jnp.sum(inside, axis=1).astype(E.dtype))
+    return out
+
+
 def encoded_objective(theta, data: Encoded):
-    """Exact J (eq. 19) of the decoded path: ``objective(x, data)`` for the optimisers."""
-    return path_cost(data.problem, decode_theta(theta, data))
+    """Exact J (eq. 19) of the decoded path, plus what the sampled cost misses between its
+    points (``data.ends``; :func:`_whole_path_penalty`): ``objective(x, data)`` for the
+    optimisers. A path it scores free of penalties is whole-path safe against terrain at
+    its end segments and against static threats and zones; the planner's final
+    :func:`~uah_jax.plan.lift.lift_path` repairs the interior segments' terrain."""
+    E = decode_theta(theta, data)
+    return path_cost(data.problem, E) + _whole_path_penalty(E, data)
 
 
 def smooth_encoded_objective(theta, data: Encoded, temperature):
-    """The smooth surrogate of :func:`encoded_objective` (for ``+refine``)."""
+    """The smooth surrogate of :func:`encoded_objective` (for ``+refine``; the end
+    penalty is a step, without gradient, and is left out)."""
     return smooth_path_cost(data.problem, decode_theta(theta, data), temperature)

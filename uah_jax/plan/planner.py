@@ -36,6 +36,7 @@ from uah_jax.cost.problem import Problem, decode
 from uah_jax.cost.terms import path_cost
 from uah_jax.plan._assess import Assessment, assess
 from uah_jax.plan.encodings import Encoding, decode_theta, encode, encoded_objective
+from uah_jax.plan.lift import lift_path
 
 __all__ = ["PlanConfig", "PlanResult", "plan_path", "plan_paths"]
 
@@ -54,6 +55,12 @@ class PlanConfig:
         polish_evals: evaluations of the local polish (0: none).
         polish: the polish's encoding (offsets around the best path).
         polish_colony_size: SN of the polish.
+        whole_path: make the search see the whole flown path, not only the cost's
+            sample points: the encodings' end-segment altitudes and penalty
+            (``encode(..., whole_path=True)``) and, before the assessment, the exact
+            repair of every segment that dips below terrain + H_safe
+            (:func:`~uah_jax.plan.lift.lift_path`). ``False``: the paper's sampled
+            reading (the assessment still judges the whole path).
     """
 
     algorithm: str = "cts-abc-anchored"
@@ -65,6 +72,7 @@ class PlanConfig:
     polish_evals: int = 0
     polish: Encoding = Encoding(0, "terrain", 0.02)
     polish_colony_size: int = 10
+    whole_path: bool = True
 
     def __post_init__(self):
         if self.algorithm not in optim.ALGORITHMS or self.algorithm.endswith("+refine"):
@@ -120,7 +128,8 @@ def _plan_core(key, problem: Problem, search_problem: Problem | None,
                cfg: PlanConfig) -> PlanResult:
     k_glob, k_pol = jax.random.split(key)
     reeval = search_problem is not None
-    data = encode(problem if search_problem is None else search_problem, cfg.encoding)
+    data = encode(problem if search_problem is None else search_problem, cfg.encoding,
+                  whole_path=cfg.whole_path)
     per_run = cfg.global_evals(reeval) // cfg.restarts
 
     def run(k):
@@ -145,7 +154,7 @@ def _plan_core(key, problem: Problem, search_problem: Problem | None,
         f = path_cost(problem, E)
         n_evals = n_evals + 1
     if cfg.polish_evals:
-        local = encode(problem, cfg.polish, base=E)
+        local = encode(problem, cfg.polish, base=E, whole_path=cfg.whole_path)
         r = optim.solve(cfg.algorithm, k_pol, encoded_objective, local.lower, local.upper,
                         data=local, colony_size=cfg.polish_colony_size, limit=cfg.limit,
                         max_evals=cfg.polish_evals)
@@ -154,6 +163,8 @@ def _plan_core(key, problem: Problem, search_problem: Problem | None,
         history = jnp.concatenate([history, jnp.minimum(r.history, f)])
         f = jnp.minimum(f, r.best_f)
         n_evals = n_evals + r.n_evals
+    if cfg.whole_path:
+        E = lift_path(problem, E)
     a = assess(problem, E)
     return PlanResult(E, decode(problem, E), a, a.cost, n_evals.astype(jnp.int32),
                       jnp.zeros((), jnp.int32), history)
@@ -200,7 +211,8 @@ def _check_problems(problem, search_problem):
 
 def plan_path(key, problem: Problem, *, search_problem: Problem | None = None,
               **options: Any) -> PlanResult:
-    """Plan one path: the recommended search, then the exact assessment.
+    """Plan one path: the recommended search, the whole-path repair, then the exact
+    assessment.
 
     Args:
         key: typed PRNG key (``jax.random.key``).
@@ -211,7 +223,7 @@ def plan_path(key, problem: Problem, *, search_problem: Problem | None = None,
             ``problem``.
         **options: fields of :class:`PlanConfig` (``algorithm``, ``encoding``,
             ``colony_size``, ``max_evals``, ``limit``, ``restarts``, ``polish_evals``,
-            ``polish``, ``polish_colony_size``).
+            ``polish``, ``polish_colony_size``, ``whole_path``).
 
     Returns:
         :class:`PlanResult`.
