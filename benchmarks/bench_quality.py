@@ -2,8 +2,10 @@
 
 For Map 1 (static threats), Map 2 (static) and Map 2 with the exact forecast field
 (``forecast(jax.random.key(0), map2()).field()``), over ``--seeds`` seeds (100; 10 with
-``--quick``), every row reports: the **success** rate (feasible, g1 = g2 = g3 = 0, and
-clear, no evaluation point within R_max of a threat: ``uah_jax.assess``), the median
+``--quick``), every row reports: the **success** rate by ``uah_jax.assess``'s
+whole-path verdict (feasible: g1 = g2 = g3 = 0 and no point of any segment below terrain
++ H_safe; clear: no point of the flown path within R_max of a threat), beside it the
+**sampled** success (the same verdict at the cost's evaluation points only), the median
 exact J (eq. 19) and its IQR, the gap of the median to the best-known J
 (``benchmarks/best_known/<problem>.json``, from ``benchmarks/best_known.py``), the
 evaluations spent, the wall time per seed of one batched run over all seeds and of one
@@ -175,7 +177,8 @@ def summarise(label, group, a, n_evals, per_seed, single_s, best):
     return dict(
         label=label, group=group, seeds=int(J.shape[0]),
         success=float(np.mean(a.success)), feasible=float(np.mean(a.feasible)),
-        clear=float(np.mean(a.clear)), median_J=float(q50), q25=float(q25), q75=float(q75),
+        clear=float(np.mean(a.clear)), sampled_success=float(np.mean(a.sampled_success)),
+        median_J=float(q50), q25=float(q25), q75=float(q75),
         iqr=float(q75 - q25), min_J=float(J.min()),
         gap=None if best is None else float(q50 / best - 1.0),
         evals_median=float(np.median(n_evals)), evals_max=int(np.max(n_evals)),
@@ -184,13 +187,16 @@ def summarise(label, group, a, n_evals, per_seed, single_s, best):
 
 
 def table(name, best, rows):
-    head = (f"{'row':<44}{'success':>8}{'median J':>11}{'IQR':>9}{'gap':>8}{'evals':>8}"
-            f"{'s/seed':>8}{'single':>8}")
+    head = (f"{'row':<44}{'success':>8}{'sampled':>8}{'median J':>11}{'IQR':>9}{'gap':>8}"
+            f"{'evals':>8}{'s/seed':>8}{'single':>8}")
     out = [f"\n{name}  (best-known J: {'n/a' if best is None else f'{best:.1f}'})", head,
            "-" * len(head)]
     for r in rows:
         gap = "n/a" if r["gap"] is None else f"{100 * r['gap']:+.1f}%"
-        out.append(f"{r['label']:<44}{100 * r['success']:>7.0f}%{r['median_J']:>11.0f}"
+        sampled = r.get("sampled_success")
+        sampled = "n/a" if sampled is None else f"{100 * sampled:.0f}%"
+        out.append(f"{r['label']:<44}{100 * r['success']:>7.0f}%{sampled:>8}"
+                   f"{r['median_J']:>11.0f}"
                    f"{r['iqr']:>9.0f}{gap:>8}{r['evals_median']:>8.0f}"
                    f"{r['batch_s_per_seed']:>8.3f}{r['single_s']:>8.3f}")
     return "\n".join(out)

@@ -4,10 +4,10 @@ Files (all written atomically):
 
 * ``summary.md`` — the paper's claim first (:func:`claim_table`: ``abc`` against both
   CTS-ABC readings per problem), then per problem, one row per algorithm: success rate
-  (paths), median [IQR], mean ± std, best, worst, gap of the median to the best-known J,
-  iterations to converge, evaluations and gradient calls, time per seed, and wins /
-  losses in the Holm-corrected Mann-Whitney tests; then the skipped cells with their
-  reasons;
+  (paths; whole-path verdict, and "sampled": the verdict at the cost's points), median
+  [IQR], mean ± std, best, worst, gap of the median to the best-known J, iterations to
+  converge, evaluations and gradient calls, time per seed, and wins / losses in the
+  Holm-corrected Mann-Whitney tests; then the skipped cells with their reasons;
 * ``summary.csv`` — the same rows, every column; ``pairwise.csv`` — every pairwise test;
 * ``results.json`` — settings, machine, summaries, pairwise tests, skipped cells;
 * ``convergence_<problem>.png``, ``finals.png``, ``success.png``, ``paths_<problem>.png``.
@@ -26,10 +26,10 @@ from uah_jax.study.timing import write_json, write_text
 
 __all__ = ["markdown", "write_tables", "write_pictures"]
 
-_COLUMNS = ("problem", "algorithm", "success_rate", "median", "q25", "q75", "iqr", "mean",
-            "std", "best", "worst", "gap", "best_known", "converged_median", "evals_median",
-            "grads_median", "seconds_per_seed", "seconds", "compile_seconds",
-            "evals_per_second", "n")
+_COLUMNS = ("problem", "algorithm", "success_rate", "sampled_success_rate", "median", "q25",
+            "q75", "iqr", "mean", "std", "best", "worst", "gap", "best_known",
+            "converged_median", "evals_median", "grads_median", "seconds_per_seed", "seconds",
+            "compile_seconds", "evals_per_second", "n")
 
 
 def _fmt(v, spec=".4g") -> str:
@@ -99,7 +99,7 @@ def markdown(result, settings: dict | None = None, machine_info: dict | None = N
         pair = result.pairwise.get(problem, [])
         is_path = any("success_rate" in c.summary for c in cells.values())
         lines += ["", f"### {problem}", ""]
-        head = ["algorithm"] + (["success"] if is_path else []) + [
+        head = ["algorithm"] + (["success", "sampled"] if is_path else []) + [
             "median [IQR]", "mean ± std", "best", "worst"] + (["gap"] if is_path else []) + [
             "iters to converge", "evals", "grads", "ms / seed", "wins–losses"]
         lines.append("| " + " | ".join(head) + " |")
@@ -112,6 +112,8 @@ def markdown(result, settings: dict | None = None, machine_info: dict | None = N
             row = [algo]
             if is_path:
                 row.append(f"{100 * s.get('success_rate', float('nan')):.0f} %")
+                sampled = s.get("sampled_success_rate")
+                row.append("–" if sampled is None else f"{100 * sampled:.0f} %")
             row += [f"{_fmt(s['median'])} [{_fmt(s['iqr'], '.3g')}]",
                     f"{_fmt(s['mean'])} ± {_fmt(s['std'], '.3g')}", _fmt(s["best"]),
                     _fmt(s["worst"])]

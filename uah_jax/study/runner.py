@@ -41,7 +41,7 @@ __all__ = ["StudyResult", "Cell", "run", "DEFAULT_EVALS", "DEFAULT_SEEDS"]
 
 DEFAULT_EVALS = 20_000
 DEFAULT_SEEDS = 100
-_VERSION = 1
+_VERSION = 2  # 2: path cells judged by the whole-path verdict (sampled kept beside)
 
 
 @dataclasses.dataclass
@@ -55,7 +55,8 @@ class Cell:
             gradient calls and times.
         arrays: ``final [N]``, ``curve [N, G]``, ``grid [G]``, ``best_x [N, D]``,
             ``n_evals [N]``, ``n_grads [N]``, ``converged_at [N]`` and, for paths,
-            ``success [N]``.
+            ``success [N]``, ``feasible``, ``clear`` and ``sampled_success`` (the
+            verdict at the cost's sample points only).
     """
 
     problem: str
@@ -153,6 +154,7 @@ def _compute_cell(problem, algorithm: str, keys, evals: int, identity: dict, dev
         arrays["success"] = success
         arrays["feasible"] = np.asarray(a.feasible)
         arrays["clear"] = np.asarray(a.clear)
+        arrays["sampled_success"] = np.asarray(a.sampled_success)
     best = problem.optimum if problem.optimum is not None else _problems.best_known(
         problem.name)
     summary = _stats.summarise(batch.final, success=success, best_known=best,
@@ -162,6 +164,8 @@ def _compute_cell(problem, algorithm: str, keys, evals: int, identity: dict, dev
                    seconds=float(batch.seconds), compile_seconds=float(batch.compile_seconds),
                    evals_per_second=float(np.sum(batch.n_evals) / max(batch.seconds, 1e-12)),
                    best_known=best)
+    if success is not None:
+        summary["sampled_success_rate"] = float(np.mean(arrays["sampled_success"]))
     return Cell(problem.name, algorithm, identity, summary, arrays)
 
 
