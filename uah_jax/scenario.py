@@ -119,8 +119,8 @@ class NoFlyZone:
         name: a label (e.g. the GeoJSON feature's ``name``).
         kind: cost type, ``"gun"`` (default: eq. 27, whose inside cost grows as the
             boundary nears), ``"radar"`` or ``"missile"``.
-        margin_km: R_max, km: a path is *clear* of the zone when every evaluation point
-            stays more than this from the polygon; ``None`` = one terrain cell
+        margin_km: R_max, km: a path is *clear* of the zone when every point of its
+            flown segments stays more than this from the polygon; ``None`` = one terrain cell
             (``Scenario.cell_km``). Keep it >= the cost's ``d_min_km`` (half a cell by
             default), or the inside branch of the cost never fires.
     """

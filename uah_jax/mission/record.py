@@ -57,7 +57,8 @@ class PlanRecord:
         feasible, clear, success: the assessment's verdicts.
         closest_km: ``[K + Z]`` ``min d_b - R_max`` per threat, then per no-fly zone
             (predicted; negative: inside).
-        intrusions: ``[K + Z]`` evaluation points with ``d_b <= R_max`` per slot.
+        intrusions: ``[K + Z]`` segments that come within R_max (``d_b <= R_max``)
+            anywhere along them, per slot.
         iterations: iterations to converge (Tables 5–6).
         n_evals: objective evaluations.
         solve_s: wall time of the solve, s, without JAX's compilation (the first solve's
@@ -69,7 +70,7 @@ class PlanRecord:
             of the previous plan against the newest field (NaN for the pre-plan).
         old_cost: J of the rest of the previous plan (resampled on the new planes)
             against the newest field (NaN for the pre-plan).
-        old_intrusions: ``[K + Z]`` its evaluation points within R_max per slot.
+        old_intrusions: ``[K + Z]`` its segments within R_max per slot.
         kept_previous: the solve did not beat ``old_cost``, so the rest of the previous
             plan was kept (this record then describes it).
         field_kind: ``"forecast"`` or ``"static"``.

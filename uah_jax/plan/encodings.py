@@ -16,7 +16,10 @@ the search space is. Two independent choices (``docs/model.md``, "Planner extens
   altitude at all: each waypoint flies at ``H_safe + H_con`` (less 1 m) above the terrain
   under it, the top of eq. 29's cheapest band, and is then raised just enough that every
   evaluation point inside its segments clears the terrain by ``H_safe`` (eq. 37), so
-  decoded paths never collide (unless the box's ceiling forbids it).
+  decoded paths never collide at those points (unless the box's ceiling forbids it);
+  with ``whole_path`` (default) p_1 and p_n also rise to the altitude at which the whole
+  first and last segments clear the terrain (:func:`~uah_jax.plan.lift.end_altitudes`),
+  and the planner's :func:`~uah_jax.plan.lift.lift_path` repairs interior segments.
 
 Both decode with the cost's own sampling (``segment_samples`` points inside each of the
 n+1 segments) and clip E to the box of eq. 20.
@@ -32,8 +35,9 @@ import jax.numpy as jnp
 import numpy as np
 
 from uah_jax.cost.problem import Problem
-from uah_jax.cost.terms import _terrain_height, path_cost, smooth_path_cost
+from uah_jax.cost.terms import _samples, _terrain_height, path_cost, smooth_path_cost
 from uah_jax.plan.lift import end_altitudes
+from uah_jax.threats.grid_field import GridField, sample_field
 
 __all__ = ["Encoding", "Encoded", "encode", "decode_theta", "encoded_objective",
            "smooth_encoded_objective", "straight_e", "ALTITUDES"]
@@ -216,11 +220,61 @@ def decode_theta(theta, data: Encoded) -> jnp.ndarray:
     return jnp.concatenate([y, jnp.clip(z, p.lower[n:], p.upper[n:])])
 
 
+def _sagitta_penalty(E, p: Problem):
+    """w_2 cv per evaluation point outside R_max but within the sagitta margin
+    ``delta^2 / (8 R_max)`` of it, ``delta`` the spacing of the points along its segment.
+
+    Between two points ``delta`` apart that both clear a disc (or a point threat) by more
+    than that margin, the straight segment clears it too: its distance to the centre
+    dips below the points' by at most ``delta^2 / (8 D) <= delta^2 / (8 R_max)``. Forecast
+    zones are blobs, not discs, so this is the search's guide, not a proof; the verdict
+    stays exact (:func:`uah_jax.assess`). The field is read at the cost's own points, so
+    inside one program XLA shares the reads with the cost's threat term. A forecast
+    table is also read where the path is at each slice's time (one point per slice).
+    """
+    n, m = p.n_waypoints, p.segment_samples
+    fld = p.field
+    q = _samples(p, E)
+    d2, _ = sample_field(fld, p.columns, q.x, q.y, q.t)  # [K, P]
+    dxy = jnp.hypot(jnp.diff(q.wx), jnp.diff(q.wy)) / (m + 1)  # [n+1] point spacing
+    wp = jnp.maximum(dxy[:-1], dxy[1:])  # p_1..p_n: the wider of their two segments
+    spacing = jnp.concatenate([wp, jnp.repeat(dxy, m, total_repeat_length=(n + 1) * m)])
+    r = fld.radius[:, None]
+    reach = r + spacing[None, :] ** 2 / (8.0 * jnp.maximum(r, 1e-6))
+    near = (d2 > r * r) & (d2 <= reach * reach) & fld.active[:, None]
+    count = jnp.sum(near, axis=1)
+    grid = _slice_grid(fld)
+    if grid is not None:
+        # A zone that approaches and recedes between two slices is closest at the slice
+        # time: read the field where the path is at each slice's time (a kink of the
+        # time interpolation, which no spacing margin bounds).
+        t0, inv_dt, n_slices = grid
+        tw = p.t0 + jnp.concatenate([jnp.zeros((1,), E.dtype), jnp.cumsum(q.seg)]) / p.speed_kmh
+        ts = jnp.clip(t0 + jnp.arange(n_slices, dtype=E.dtype) / inv_dt, tw[0], tw[-1])
+        d2s, _ = fld.sample(jnp.interp(ts, tw, q.wx), jnp.interp(ts, tw, q.wy), ts)
+        count = count + jnp.sum((d2s <= r * r) & fld.active[:, None], axis=1)
+    cv = p.cv[fld.kind] * fld.active.astype(E.dtype)
+    return p.weights[1] * jnp.sum(cv * count.astype(E.dtype))
+
+
+def _slice_grid(fld):
+    """``(t0, inv_dt, S)`` of the first time-sliced table in ``fld``, or ``None``."""
+    if isinstance(fld, GridField):
+        s = fld.table.shape[2]
+        return (fld.t0, fld.inv_dt, s) if s > 1 else None
+    for f in getattr(fld, "fields", ()):
+        g = _slice_grid(f)
+        if g is not None:
+            return g
+    return None
+
+
 def _whole_path_penalty(E, data: Encoded):
     """What the sampled cost misses between its points (0 without ``data.ends``):
     lambda_3 per end segment whose free end is below the altitude that clears the terrain
-    along it, and, for fields with a cheap exact ``segment_min`` (static threats, polygon
-    zones), w_2 cv per segment that comes within R_max of an active threat anywhere."""
+    along it; for fields with a cheap exact ``segment_min`` (static threats, polygon
+    zones), w_2 cv per segment that comes within R_max of an active threat anywhere; for
+    the others (forecast tables), :func:`_sagitta_penalty`."""
     if data.ends is None:
         return 0.0
     p = data.problem
@@ -229,23 +283,25 @@ def _whole_path_penalty(E, data: Encoded):
     bad = (E[n] < z1).astype(E.dtype) + (E[2 * n - 1] < zn).astype(E.dtype)
     out = p.lambdas[2] * bad
     fld = p.field
-    if getattr(fld, "cheap_segment_min", False):
-        wx = jnp.concatenate([p.start[:1], p.xs, p.target[:1]])
-        wy = jnp.concatenate([p.start[1:2], E[:n], p.target[1:2]])
-        zero = jnp.zeros((n + 1,), E.dtype)  # static fields: the times are unused
-        d = fld.segment_min(wx[:-1], wy[:-1], zero, wx[1:], wy[1:], zero)  # [K, n+1]
-        inside = (d <= fld.radius[:, None]) & fld.active[:, None]
-        cv = p.cv[fld.kind] * fld.active.astype(E.dtype)
-        out = out + p.weights[1] * jnp.sum(cv * jnp.sum(inside, axis=1).astype(E.dtype))
-    return out
+    if not getattr(fld, "cheap_segment_min", False):
+        return out + _sagitta_penalty(E, p)
+    wx = jnp.concatenate([p.start[:1], p.xs, p.target[:1]])
+    wy = jnp.concatenate([p.start[1:2], E[:n], p.target[1:2]])
+    zero = jnp.zeros((n + 1,), E.dtype)  # static fields: the times are unused
+    d = fld.segment_min(wx[:-1], wy[:-1], zero, wx[1:], wy[1:], zero)  # [K, n+1]
+    inside = (d <= fld.radius[:, None]) & fld.active[:, None]
+    cv = p.cv[fld.kind] * fld.active.astype(E.dtype)
+    return out + p.weights[1] * jnp.sum(cv * jnp.sum(inside, axis=1).astype(E.dtype))
 
 
 def encoded_objective(theta, data: Encoded):
     """Exact J (eq. 19) of the decoded path, plus what the sampled cost misses between its
     points (``data.ends``; :func:`_whole_path_penalty`): ``objective(x, data)`` for the
     optimisers. A path it scores free of penalties is whole-path safe against terrain at
-    its end segments and against static threats and zones; the planner's final
-    :func:`~uah_jax.plan.lift.lift_path` repairs the interior segments' terrain."""
+    its end segments and against static threats and zones, and clears forecast zones by
+    the sagitta margin and at the slice times; the planner's final
+    :func:`~uah_jax.plan.lift.lift_path` repairs the interior segments' terrain
+    (``docs/model.md`` §9.1)."""
     E = decode_theta(theta, data)
     return path_cost(data.problem, E) + _whole_path_penalty(E, data)
 

@@ -9,7 +9,8 @@ with the terrain height at the nearest point of the zone (for the missile term's
 eq. 26). Its ``radius`` is the zone's ``margin_km`` and its ``kind`` the zone's cost
 type, so the cost (eqs. 25–27), :func:`uah_jax.assess` and every planner treat a zone
 exactly like a threat whose nearest position is the nearest point of the area:
-"clear" means every evaluation point stays more than ``margin_km`` from the polygon.
+"clear" means every point of the flown path stays more than ``margin_km`` from the
+polygon (:meth:`PolygonField.segment_min`, exact per segment).
 
 :class:`StackedField` puts several fields side by side on the threat axis (e.g. the
 point threats' :class:`~uah_jax.StaticField` or a forecast's ``GridField`` plus the
