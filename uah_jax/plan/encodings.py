@@ -307,6 +307,6 @@ def encoded_objective(theta, data: Encoded):
 
 
 def smooth_encoded_objective(theta, data: Encoded, temperature):
-    """The smooth surrogate of :func:`encoded_objective` (for ``+refine``; the end
-    penalty is a step, without gradient, and is left out)."""
+    """The smooth surrogate of :func:`encoded_objective` (for ``+refine``; the
+    whole-path penalties are counts, without gradient, and are left out)."""
     return smooth_path_cost(data.problem, decode_theta(theta, data), temperature)

@@ -5,7 +5,7 @@ a long segment can have J free of penalties and still cut a ridge between two po
 :func:`lift_path` raises the waypoints just enough that every point of every segment
 clears terrain + H_safe (the exact bilinear minimum of
 :func:`uah_jax.segments.terrain_clearance`), which the recommended planner applies before
-its exact assessment (``PlanConfig.lift``). Lifting only raises altitudes: the horizontal
+its exact assessment (``PlanConfig.whole_path``). Lifting only raises altitudes: the horizontal
 track, and with it the yaw terms and the threat distances, are unchanged; the altitude
 cost f3 and the pitch of the neighbouring segments may grow, and :func:`uah_jax.assess`
 judges the result.
