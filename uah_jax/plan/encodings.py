@@ -222,7 +222,8 @@ def decode_theta(theta, data: Encoded) -> jnp.ndarray:
 
 def _sagitta_penalty(E, p: Problem):
     """w_2 cv per evaluation point outside R_max but within the sagitta margin
-    ``delta^2 / (8 R_max)`` of it, ``delta`` the spacing of the points along its segment.
+    ``delta^2 / (8 R_max)`` of it, ``delta`` the spacing of the points along its segment
+    (plus ``cell^2 / (4 R_max)`` for a forecast table's bilinear interpolation).
 
     Between two points ``delta`` apart that both clear a disc (or a point threat) by more
     than that margin, the straight segment clears it too: its distance to the centre
@@ -240,15 +241,18 @@ def _sagitta_penalty(E, p: Problem):
     wp = jnp.maximum(dxy[:-1], dxy[1:])  # p_1..p_n: the wider of their two segments
     spacing = jnp.concatenate([wp, jnp.repeat(dxy, m, total_repeat_length=(n + 1) * m)])
     r = fld.radius[:, None]
-    reach = r + spacing[None, :] ** 2 / (8.0 * jnp.maximum(r, 1e-6))
+    grid = _slice_grid(fld)
+    # The table's bilinear interpolant departs from a true distance (curvature <= 1/D)
+    # by up to cell^2 / (4 D) between nodes: one more margin for the interpolation.
+    cell2 = 0.0 if grid is None else (1.0 / grid[3]) ** 2
+    reach = r + (spacing[None, :] ** 2 / 8.0 + cell2 / 4.0) / jnp.maximum(r, 1e-6)
     near = (d2 > r * r) & (d2 <= reach * reach) & fld.active[:, None]
     count = jnp.sum(near, axis=1)
-    grid = _slice_grid(fld)
     if grid is not None:
         # A zone that approaches and recedes between two slices is closest at the slice
         # time: read the field where the path is at each slice's time (a kink of the
         # time interpolation, which no spacing margin bounds).
-        t0, inv_dt, n_slices = grid
+        t0, inv_dt, n_slices, _ = grid
         tw = p.t0 + jnp.concatenate([jnp.zeros((1,), E.dtype), jnp.cumsum(q.seg)]) / p.speed_kmh
         ts = jnp.clip(t0 + jnp.arange(n_slices, dtype=E.dtype) / inv_dt, tw[0], tw[-1])
         d2s, _ = fld.sample(jnp.interp(ts, tw, q.wx), jnp.interp(ts, tw, q.wy), ts)
@@ -258,10 +262,11 @@ def _sagitta_penalty(E, p: Problem):
 
 
 def _slice_grid(fld):
-    """``(t0, inv_dt, S)`` of the first time-sliced table in ``fld``, or ``None``."""
+    """``(t0, inv_dt, S, inv_cell)`` of the first time-sliced table in ``fld``, or
+    ``None``."""
     if isinstance(fld, GridField):
         s = fld.table.shape[2]
-        return (fld.t0, fld.inv_dt, s) if s > 1 else None
+        return (fld.t0, fld.inv_dt, s, fld.inv_cell) if s > 1 else None
     for f in getattr(fld, "fields", ()):
         g = _slice_grid(f)
         if g is not None:
