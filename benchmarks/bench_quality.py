@@ -17,8 +17,9 @@ Rows:
     steps on the smooth surrogate, temperature 1 -> 0.01).
   * ``20k``: ABC and the CTS-ABCs at exactly 20,000 evaluations (equal budgets).
   * ``enc``: each colony algorithm on the planner's encoding (5 sine harmonics,
-    terrain-following altitude) at 20,000 evaluations, so the search rules compare on
-    equal ground; ``limit`` 5 (Table 4) and 50 (the planner's).
+    terrain-following altitude, the whole-path objective) at 20,000 evaluations, its
+    best path repaired by ``lift_path`` like the planner's, so the search rules compare
+    on equal ground; ``limit`` 5 (Table 4) and 50 (the planner's).
   * ``peer``: evosax CMA-ES, DE, PSO (population 50) at 20,000 evaluations on E and on
     the encoding (skipped with a note when evosax is missing: ``pip install -e '.[bench]'``).
   * ``planner``: ``uah_jax.plan_paths`` with its defaults; on the forecast problem also
@@ -52,7 +53,7 @@ from best_known import build  # noqa: E402  (same folder: one place for the prob
 
 import uah_jax
 from uah_jax import optim
-from uah_jax.plan import Encoding, decode_theta, encode, encoded_objective
+from uah_jax.plan import Encoding, decode_theta, encode, encoded_objective, lift_path
 from uah_jax.study.problems import best_known
 
 HERE = Path(__file__).parent
@@ -61,6 +62,12 @@ PROBLEMS = ("map1", "map2", "map2-forecast")
 SN, ITERS, EVALS, N_WAYPOINTS = 50, 200, 20_000, 20
 ENC = Encoding(5, "terrain")
 TEMPERATURE = (1.0, 0.01)
+
+
+@jax.jit
+def _decode_and_lift(x, data):
+    """E of each search vector, repaired like the planner's (``lift_path``)."""
+    return jax.vmap(lambda t: lift_path(data.problem, decode_theta(t, data)))(x)
 
 
 # ------------------------------------------------------------------------------ rows
@@ -76,7 +83,7 @@ def registry_row(name, problem, encoded, **cfg):
     if name.endswith("+refine"):
         cfg.update(smooth=uah_jax.smooth_path_objective, temperature=TEMPERATURE,
                    refine_steps=100)
-    dec = jax.jit(jax.vmap(decode_theta, in_axes=(0, None)))
+    dec = _decode_and_lift
 
     def batch(keys):
         r = optim.solve_many(name, keys, obj, lo, hi, data=data, colony_size=SN, **cfg)
@@ -112,7 +119,7 @@ def evosax_row(peer, problem, encoded):
         data = problem
         sp = StudyProblem("E", uah_jax.path_objective, problem.lower, problem.upper, problem,
                           None, problem)
-    dec = jax.jit(jax.vmap(decode_theta, in_axes=(0, None)))
+    dec = _decode_and_lift
 
     def batch(keys):
         b = study_algorithms.run_algorithm(peer, sp, keys, EVALS)
