@@ -36,6 +36,7 @@ import numpy as np
 
 from uah_jax.cost.problem import Problem
 from uah_jax.cost.terms import _samples, _terrain_height, path_cost, smooth_path_cost
+from uah_jax.plan._assess import segment_times
 from uah_jax.plan.lift import end_altitudes
 from uah_jax.threats.grid_field import GridField, sample_field
 
@@ -253,7 +254,8 @@ def _sagitta_penalty(E, p: Problem):
         # time: read the field where the path is at each slice's time (a kink of the
         # time interpolation, which no spacing margin bounds).
         t0, inv_dt, n_slices, _ = grid
-        tw = p.t0 + jnp.concatenate([jnp.zeros((1,), E.dtype), jnp.cumsum(q.seg)]) / p.speed_kmh
+        ta, tb = segment_times(p, q.seg)
+        tw = jnp.concatenate([ta, tb[-1:]])  # when each waypoint is flown
         ts = jnp.clip(t0 + jnp.arange(n_slices, dtype=E.dtype) / inv_dt, tw[0], tw[-1])
         d2s, _ = fld.sample(jnp.interp(ts, tw, q.wx), jnp.interp(ts, tw, q.wy), ts)
         count = count + jnp.sum((d2s <= r * r) & fld.active[:, None], axis=1)
