@@ -12,15 +12,15 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-
-import uah_jax
-from tests.reference import (
+from reference import (
     bilinear_ref,
     ref_dense_check,
     ref_grid_distance,
     ref_point_polygon_distance,
     ref_waypoints,
 )
+
+import uah_jax
 from uah_jax import NoFlyZone, Scenario, TerrainSpec, Threat
 from uah_jax.segments import cubic_min, terrain_clearance
 from uah_jax.terrain import Terrain
@@ -243,7 +243,6 @@ def test_every_planner_success_is_safe_by_the_dense_reference(name, forecast):
     dist, radius, active = _distance_fn(p, s)
     ok = np.asarray(r.assessment.success)
     assert ok.sum() >= 3, f"{name}: only {ok.sum()} of 4 plans succeed"
-    h, cell, x0, y0 = _np_terrain(p)
     for i in range(ok.size):
         E = np.asarray(r.E[i])
         ref = _dense(p, s, E, dist, radius)
