@@ -1,13 +1,8 @@
-"""Boundary checks shared by the optimisers' public functions (plain Python, no tracing).
-
-Every check names the argument and shows the value (``ValueError``/``TypeError``), and
-skips values that are JAX tracers: a numeric parameter may be traced (``vmap`` over
-``tau1``, ``limit``, ...), and then only its shape and dtype are known.
-"""
+"""Checks of the optimisers' own arguments (the box, the objective, ``init``); the
+library-wide argument checks live in :mod:`uah_jax._checks` and are re-exported here."""
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable
 from typing import Any
 
@@ -15,73 +10,16 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from uah_jax._checks import (  # noqa: F401  (re-exported for the optimisers)
+    ArgumentTypeError,
+    as_keys,
+    check_choice,
+    check_int,
+    check_number,
+    is_tracer,
+)
+
 Array = jax.Array
-
-
-def is_tracer(value: Any) -> bool:
-    """True for a JAX tracer (a value known only by shape and dtype)."""
-    return isinstance(value, jax.core.Tracer)
-
-
-def check_int(name: str, value: Any, lo: int, hi: int | None = None) -> int:
-    """A Python integer in ``[lo, hi]`` (static options: sizes, counts)."""
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
-        raise TypeError(f"`{name}` (={value!r}) must be an integer")
-    if value < lo or (hi is not None and value > hi):
-        rng = f">= {lo}" if hi is None else f"in [{lo}, {hi}]"
-        raise ValueError(f"`{name}` (={value!r}) must be {rng}")
-    return int(value)
-
-
-def check_number(name: str, value: Any, lo: float | None = None, hi: float | None = None,
-                 *, integer: bool = False, lo_open: bool = False) -> Any:
-    """A numeric parameter that may be traced: scalar, finite, in range when concrete.
-
-    Returns the value unchanged (a tracer, a Python number or an array scalar).
-    """
-    if is_tracer(value):
-        if jnp.ndim(value) != 0:
-            raise ValueError(f"`{name}` must be a scalar, got a traced array of shape "
-                             f"{jnp.shape(value)} (vmap over it instead)")
-        return value
-    arr = np.asarray(value)
-    if arr.ndim != 0 or arr.dtype.kind not in "biuf" or arr.dtype == bool:
-        raise TypeError(f"`{name}` (={value!r}) must be a real scalar")
-    v = float(arr)
-    if not math.isfinite(v):
-        raise ValueError(f"`{name}` (={value!r}) must be finite")
-    if integer and v != round(v):
-        raise ValueError(f"`{name}` (={value!r}) must be an integer")
-    if lo is not None and (v <= lo if lo_open else v < lo):
-        raise ValueError(f"`{name}` (={value!r}) must be {'>' if lo_open else '>='} {lo}")
-    if hi is not None and v > hi:
-        raise ValueError(f"`{name}` (={value!r}) must be <= {hi}")
-    return value
-
-
-def check_choice(name: str, value: Any, choices: tuple) -> Any:
-    """One of ``choices``; the message lists them."""
-    if value not in choices:
-        raise ValueError(f"`{name}` (={value!r}) must be one of {list(choices)}")
-    return value
-
-
-def as_keys(key: Any, batched: bool) -> Array:
-    """A typed key ``[]`` (or ``[B]`` when ``batched``); raw uint32 ``[..., 2]`` is wrapped."""
-    key = jnp.asarray(key) if not isinstance(key, jax.Array) else key
-    if not jnp.issubdtype(key.dtype, jax.dtypes.prng_key):
-        if key.dtype == jnp.uint32 and key.shape[-1:] == (2,):
-            key = jax.random.wrap_key_data(key)
-        else:
-            raise TypeError(
-                f"`key` must be a typed key (jax.random.key) or raw uint32 [..., 2], got "
-                f"dtype {key.dtype} shape {key.shape}"
-            )
-    want = 1 if batched else 0
-    if key.ndim != want:
-        arg = "keys" if batched else "key"
-        raise ValueError(f"`{arg}` must have {want} key dimension(s), got shape {key.shape}")
-    return key
 
 
 def check_box(lower: Any, upper: Any) -> tuple[Array, Array]:
