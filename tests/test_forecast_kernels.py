@@ -6,7 +6,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from uah_jax.threats import _forecast as fmod
+from uah_jax.threats.diffusion import slice_kernels
 
 
 @pytest.mark.parametrize("growth", ["sqrt", "none"])
@@ -14,8 +14,8 @@ from uah_jax.threats import _forecast as fmod
 def test_traced_slice_kernels_equal_the_concrete_ones(growth, normalize):
     """Catches the traced kernel normalised or shaped differently from the NumPy one."""
     kw = dict(radius=6, truncate=3.0, normalize=normalize, growth=growth)
-    ref = np.asarray(fmod.slice_kernels(1.0, 0.5, 1.7, 31, 1 / 30, **kw))
-    got = np.asarray(jax.jit(lambda mu, s: fmod.slice_kernels(1.0, mu, s, 31, 1 / 30, **kw))(
+    ref = np.asarray(slice_kernels(1.0, 0.5, 1.7, 31, 1 / 30, **kw))
+    got = np.asarray(jax.jit(lambda mu, s: slice_kernels(1.0, mu, s, 31, 1 / 30, **kw))(
         jnp.float32(0.5), jnp.float32(1.7)))
     assert got.shape == ref.shape
     np.testing.assert_allclose(got, ref, rtol=2e-5, atol=1e-7)
