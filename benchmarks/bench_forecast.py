@@ -34,8 +34,9 @@ import numpy as np
 import uah_jax
 from uah_jax.study.timing import machine, write_json
 from uah_jax.study.timing import timed as _timed
-from uah_jax.threats import _forecast as fmod
 from uah_jax.threats.diffusion import diffuse
+from uah_jax.threats.forecast import stages
+from uah_jax.threats.forecast.inputs import forecast_inputs
 from uah_jax.threats.zones import no_fly_zones
 
 RESULTS = os.path.join(os.path.dirname(__file__), "results", "bench_forecast.json")
@@ -51,20 +52,21 @@ def timed(fn, *args, reps=5):
 def forecast_timing(scenario, reps, **options):
     keys = iter(jax.random.split(jax.random.key(0), 100))
     t = time.perf_counter()
-    fc = jax.block_until_ready(uah_jax.threats.forecast(next(keys), scenario, **options))
+    fc = jax.block_until_ready(uah_jax.forecast(next(keys), scenario, **options))
     first = time.perf_counter() - t
     runs = []
     for _ in range(reps):
         t = time.perf_counter()
-        fc = jax.block_until_ready(uah_jax.threats.forecast(next(keys), scenario, **options))
+        fc = jax.block_until_ready(uah_jax.forecast(next(keys), scenario, **options))
         runs.append(time.perf_counter() - t)
     return first, statistics.median(runs), fc
 
 
 def stage_split(scenario, reps, **options):
     """Each pipeline stage jitted on its own, on the real data of the previous one."""
-    cfg, n_slices, init, params, radius, kind, active, kernel = fmod._prepare(
-        scenario, 0.0, None, None, options)
+    inp = forecast_inputs(scenario, **options)
+    cfg, n_slices, active = inp.options.config, inp.n_slices, inp.active
+    kernel = inp.kernel if inp.kernel.ndim == 2 else inp.kernel[-1]  # the last slice's
     terrain = scenario.terrain_model()
     h, w = terrain.heights.shape
     crop = min(cfg.crop_cells, h, w)
@@ -72,15 +74,15 @@ def stage_split(scenario, reps, **options):
     reach = (kernel.shape[0] - 1) // 2
     out = {}
 
-    sim = jax.jit(lambda k: fmod.simulate(k, init, params, terrain, 0.0, n_slices,
-                                          cfg.particles))
+    sim = jax.jit(lambda k: stages.simulate(k, inp.init, inp.step_params, terrain, 0.0,
+                                            n_slices, cfg.particles))
     c, r = timed(sim, jax.random.key(0), reps=reps)
     out["simulate"] = (c, r)
     tracks = sim(jax.random.key(0))
 
     def hist(tr):
-        row, col, origin, fits = fmod.crop_origins(tr, terrain, crop, reach)
-        return fmod.occupancy_crops(row, col, origin, active, crop), origin
+        row, col, origin, fits = stages.crop_origins(tr, terrain, crop, reach)
+        return stages.occupancy_crops(row, col, origin, active, crop), origin
 
     hist_j = jax.jit(hist)
     out["histogram"] = timed(hist_j, tracks, reps=reps)
@@ -88,7 +90,7 @@ def stage_split(scenario, reps, **options):
     dif = jax.jit(lambda o: diffuse(o, kernel, normalize=cfg.normalize_kernel))
     out["diffuse"] = timed(dif, occ, reps=reps)
     prob = dif(occ)
-    coverage = fmod._split_options(options)[1].coverage
+    coverage = inp.options.params.coverage
     zon = jax.jit(lambda p: no_fly_zones(p, coverage, batch_size=p.shape[0] * p.shape[1])[0])
     out["zones"] = timed(zon, prob, reps=reps)
     zones = zon(prob)
@@ -96,7 +98,7 @@ def stage_split(scenario, reps, **options):
 
     # The table as the forecast builds it: the keys and the decoding as two programs.
     out["distance+pack"] = timed(
-        lambda z, o: fmod._table_stage(z, o, terrain, rows=rows, field_dtype="float32")[0],
+        lambda z, o: stages.table_stage(z, o, terrain, rows=rows, field_dtype="float32")[0],
         zones, origin, reps=reps)
     return out, n_slices
 
@@ -188,8 +190,8 @@ def main(argv=None):
     batch = 2000 if args.quick else 5000
     sc, fc = fcs["map2"]
     res["cost"] = {"batch": batch}
-    fc16 = uah_jax.threats.forecast(jax.random.key(0), sc, field_dtype="float16")
-    fc32 = uah_jax.threats.forecast(jax.random.key(0), sc)  # same key: same zones
+    fc16 = uah_jax.forecast(jax.random.key(0), sc, field_dtype="float16")
+    fc32 = uah_jax.forecast(jax.random.key(0), sc)  # same key: same zones
     for nm, fld in (("static", uah_jax.static_field(sc)), ("forecast_f32", fc.field()),
                     ("forecast_f16", fc16.field())):
         first, meps = cost_throughput(sc, fld, batch, reps)

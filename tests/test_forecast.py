@@ -1,5 +1,6 @@
 """Forecast pipeline: diffusion, zones, distance transforms, the gridded field and the cost."""
 
+import dataclasses
 import math
 import warnings
 
@@ -12,13 +13,13 @@ from scipy.signal import convolve2d
 
 import uah_jax
 from uah_jax.scenario import MotionParams, MotionTable, Scenario, TerrainSpec, Threat
-from uah_jax.threats import _forecast as fmod
 from uah_jax.threats.diffusion import diffuse, diffusion_kernel
 from uah_jax.threats.distance import (
     distance_transform,
     distance_transform_full,
     zone_distance_table,
 )
+from uah_jax.threats.forecast import stages
 from uah_jax.threats.grid_field import FAR_KM
 from uah_jax.threats.zones import no_fly_zones, zone_boundary
 
@@ -159,7 +160,7 @@ def map1():
 
 @pytest.fixture(scope="module")
 def fc1(map1):
-    return uah_jax.threats.forecast(jax.random.key(0), map1, horizon_h=0.5, **OPTS)
+    return uah_jax.forecast(jax.random.key(0), map1, horizon_h=0.5, **OPTS)
 
 
 def test_forecast_shapes_and_probabilities(fc1, map1):
@@ -189,15 +190,15 @@ def test_forecast_shapes_and_probabilities(fc1, map1):
 
 
 def test_forecast_deterministic_and_no_recompilation(fc1, map1):
-    before = fmod._zone_stage_jit._cache_size()
-    again = uah_jax.threats.forecast(jax.random.key(0), map1, horizon_h=0.5, **OPTS)
-    other = uah_jax.threats.forecast(jax.random.key(1), map1, horizon_h=0.5, coverage=0.9,
+    before = stages.zones_program._cache_size()
+    again = uah_jax.forecast(jax.random.key(0), map1, horizon_h=0.5, **OPTS)
+    other = uah_jax.forecast(jax.random.key(1), map1, horizon_h=0.5, coverage=0.9,
                                      sigma=2.1, **OPTS)
     states = uah_jax.threats.initial_states(map1)._replace(
         x=jnp.asarray([30.0, 90.0, 150.0, 170.0]))
-    moved = uah_jax.threats.forecast(jax.random.key(2), map1, t0=0.25, horizon_h=0.5,
+    moved = uah_jax.forecast(jax.random.key(2), map1, t0=0.25, horizon_h=0.5,
                                      states=states, **OPTS)
-    assert fmod._zone_stage_jit._cache_size() == before  # same shapes: one program
+    assert stages.zones_program._cache_size() == before  # same shapes: one program
     for a, b in zip(jax.tree.leaves(fc1), jax.tree.leaves(again)):
         assert np.array_equal(np.asarray(a), np.asarray(b))
     assert not np.array_equal(np.asarray(fc1.tracks.x), np.asarray(other.tracks.x))
@@ -218,7 +219,7 @@ def flat_scenario(threats, motion=DEFAULT_MOTION, size=100.0, cell=1.0):
 def test_stationary_threat_reproduces_static_field(key):
     sc = flat_scenario((Threat("missile", 40.0, 55.0, speed_kmh=0.0, radius_km=20.0),
                         Threat("radar", 70.0, 30.0, speed_kmh=0.0, radius_km=15.0)))
-    fc = uah_jax.threats.forecast(key, sc, horizon_h=0.2, sigma=0.0, particles=16,
+    fc = uah_jax.forecast(key, sc, horizon_h=0.2, sigma=0.0, particles=16,
                                   field_dtype="float32")
     assert np.asarray(fc.zones)[0, -1].sum() == 1
     grid, static = fc.field(), uah_jax.static_field(sc)
@@ -232,7 +233,7 @@ def test_stationary_threat_reproduces_static_field(key):
     assert float(jnp.max(jnp.abs(jnp.sqrt(dg) - jnp.sqrt(ds)))) <= sc.cell_km
     np.testing.assert_allclose(np.asarray(hg), np.asarray(hs), atol=0.1)
     # With the default diffusion the zone is a disc of a few km around the threat.
-    fcd = uah_jax.threats.forecast(key, sc, horizon_h=0.2, particles=16)
+    fcd = uah_jax.forecast(key, sc, horizon_h=0.2, particles=16)
     dd, _ = fcd.field().sample(x, y, t)
     gap = np.sqrt(np.asarray(ds)) - np.sqrt(np.asarray(dd))
     assert gap.min() >= -0.05 and gap.max() <= 3 * 2.0 + sc.cell_km
@@ -246,7 +247,7 @@ def crossing():
     """A fast, nearly straight gun heading north across the S->T line y = 50."""
     sc = flat_scenario((Threat("gun", 40.0, 30.0, heading_deg=90, speed_kmh=60.0,
                                radius_km=8.0),), motion=FAST)
-    fc = uah_jax.threats.forecast(jax.random.key(3), sc, horizon_h=0.6, particles=128,
+    fc = uah_jax.forecast(jax.random.key(3), sc, horizon_h=0.6, particles=128,
                                   crop_cells=101, distance_rows=80)
     return sc, fc
 
@@ -293,7 +294,7 @@ def test_cost_rises_where_and_when_the_zone_is(crossing):
 
 
 def test_padded_slots_are_inactive_and_far(map1):
-    fc = uah_jax.threats.forecast(jax.random.key(0), map1, horizon_h=0.1, pad_to=6, **OPTS)
+    fc = uah_jax.forecast(jax.random.key(0), map1, horizon_h=0.1, pad_to=6, **OPTS)
     assert fc.table.shape[3] == 6
     assert np.asarray(fc.active).tolist() == [True] * 4 + [False] * 2
     d = np.asarray(fc.table[..., 4:, 0], np.float32)
@@ -316,23 +317,23 @@ def test_padded_slots_are_inactive_and_far(map1):
 ])
 def test_forecast_validation(map1, kw, match):
     with pytest.raises(ValueError, match=match):
-        uah_jax.threats.forecast(jax.random.key(0), map1, **kw)
+        uah_jax.forecast(jax.random.key(0), map1, **kw)
 
 
 def test_states_validation(map1):
     st = uah_jax.threats.initial_states(map1)
     with pytest.raises(ValueError, match="states"):
-        uah_jax.threats.forecast(jax.random.key(0), map1,
+        uah_jax.forecast(jax.random.key(0), map1,
                                  states=st._replace(x=jnp.zeros(3)))
     with pytest.raises(ValueError, match="inside the map"):
-        uah_jax.threats.forecast(jax.random.key(0), map1,
+        uah_jax.forecast(jax.random.key(0), map1,
                                  states=st._replace(x=jnp.full(4, 500.0)))
 
 
 def test_overflowing_crop_warns(map1):
     with warnings.catch_warnings(record=True) as rec:
         warnings.simplefilter("always")
-        uah_jax.threats.forecast(jax.random.key(0), map1, horizon_h=0.3, crop_cells=13,
+        uah_jax.forecast(jax.random.key(0), map1, horizon_h=0.3, crop_cells=13,
                                  distance_rows=13, particles=64)
     assert any("crop" in str(r.message) for r in rec)
 
@@ -340,7 +341,7 @@ def test_overflowing_crop_warns(map1):
 @pytest.mark.slow
 def test_forecast_defaults_map2():
     sc = uah_jax.scenarios.map2()
-    fc = uah_jax.threats.forecast(jax.random.key(0), sc)
+    fc = uah_jax.forecast(jax.random.key(0), sc)
     assert fc.table.shape == (201, 201, 106, 6, 2)
     assert bool(np.all(np.asarray(fc.fits))) and bool(np.all(np.asarray(fc.exact)))
     prob = np.asarray(fc.prob)
@@ -382,7 +383,7 @@ def test_disc_field_approximates_grid_field(fc1, map1, key):
     assert np.isfinite(float(uah_jax.path_cost(pb, 0.5 * (pb.lower + pb.upper))))
     # A static threat: its disc collapses on the threat's node.
     sc = flat_scenario((Threat("gun", 40.0, 55.0, speed_kmh=0.0, radius_km=20.0),))
-    fc = uah_jax.threats.forecast(key, sc, horizon_h=0.2, sigma=0.0, particles=16)
+    fc = uah_jax.forecast(key, sc, horizon_h=0.2, sigma=0.0, particles=16)
     d2, _ = fc.disc_field().sample(x * 0.5, y * 0.5, t)
     ds, _ = uah_jax.static_field(sc).sample(x * 0.5, y * 0.5, t)
     assert float(jnp.max(jnp.abs(jnp.sqrt(d2) - jnp.sqrt(ds)))) <= sc.cell_km
@@ -430,3 +431,85 @@ def test_distance_at_matches_brute_force_on_dense_zones(fc1, map1):
                                                  jnp.asarray(y, jnp.float32),
                                                  jnp.asarray(t, jnp.float32))[0]))
     assert np.max(np.abs(grid - got)) <= np.sqrt(2) * map1.cell_km
+
+
+# -- the package's layout and its public names ----------------------------------------
+
+def test_threats_forecast_is_the_package_and_uah_jax_forecast_the_function():
+    import importlib
+    import types
+
+    from uah_jax.threats.forecast.api import forecast
+    from uah_jax.threats.forecast.config import ForecastConfig
+    from uah_jax.threats.forecast.result import Forecast
+
+    assert isinstance(uah_jax.threats.forecast, types.ModuleType)
+    assert uah_jax.forecast is forecast and uah_jax.threats.forecast.forecast is forecast
+    import uah_jax.threats.forecast.config as cfg_module  # resolves: a module, not a function
+
+    assert cfg_module is importlib.import_module("uah_jax.threats.forecast.config")
+    assert uah_jax.threats.ForecastConfig is ForecastConfig
+    assert uah_jax.threats.Forecast is Forecast
+
+
+def test_split_options_sorts_every_option_into_one_group():
+    from uah_jax.threats.forecast.config import (
+        OPTION_NAMES,
+        ForecastConfig,
+        ForecastParams,
+        HostOptions,
+        split_options,
+    )
+
+    opts = split_options(dict(particles=64, crop_cells=50, dt_h=0.05, speed_model="paper",
+                              check=False, coverage=0.9, sigma=1.0))
+    assert opts.config == ForecastConfig(particles=64, crop_cells=50)
+    assert opts.host == HostOptions(dt_h=0.05, speed_model="paper", check=False)
+    assert opts.params == ForecastParams(coverage=0.9, sigma=1.0)
+    groups = [f.name for f in dataclasses.fields(ForecastConfig)]
+    groups += [f.name for f in dataclasses.fields(HostOptions)] + list(ForecastParams._fields)
+    assert sorted(groups) == sorted(OPTION_NAMES) and len(set(groups)) == len(groups)
+    # the static argument of the zones program holds only what shapes it
+    assert {f.name for f in dataclasses.fields(ForecastConfig)} == {
+        "particles", "normalize_kernel", "crop_cells", "distance_rows", "field_dtype"}
+    with pytest.raises(ValueError, match="unknown forecast option"):
+        split_options({"colour": 1})
+    with pytest.raises(ValueError, match="coverage"):
+        split_options({"coverage": 0.0})
+    with pytest.raises(ValueError, match="check"):
+        split_options({"check": "yes"})
+
+
+def test_host_options_do_not_recompile_the_zones_program(map1):
+    # Settled shapes (same slice count and kernel size): dt_h, slope_block, hold_stopped,
+    # check and truncate reach the program as data.
+    kw = dict(horizon_h=0.2, particles=16)
+    uah_jax.threats.forecast_zones(jax.random.key(0), map1, **kw)
+    before = stages.zones_program._cache_size()
+    for host in (dict(slope_block=False), dict(hold_stopped=False), dict(check=False),
+                 dict(dt_h=0.2 / 6), dict(truncate=3.2), dict(speed_model="paper")):
+        uah_jax.threats.forecast_zones(jax.random.key(0), map1, **kw, **host)
+    assert stages.zones_program._cache_size() == before
+
+
+def test_forecast_inputs_are_what_the_programs_receive(fc1, map1):
+    from uah_jax.threats.forecast.inputs import forecast_inputs
+
+    inp = forecast_inputs(map1, 0.0, 0.5, **OPTS)
+    assert inp.n_slices == fc1.times.shape[0]
+    assert inp.options.config.particles == OPTS["particles"]
+    assert inp.kernel.shape[0] == inp.n_slices  # sigma_growth="sqrt": one per slice
+    np.testing.assert_array_equal(np.asarray(inp.active), np.asarray(fc1.active))
+    np.testing.assert_array_equal(np.asarray(inp.init.x), np.asarray(fc1.tracks.x[:, 0, 0]))
+
+
+def test_zone_discs_hold_the_zones_centroid_and_area(fc1, map1):
+    d = fc1.zone_discs()
+    zones = np.asarray(fc1.zones)
+    assert d.shape == zones.shape[:2] + (3,) and d.dtype == np.float64
+    k, s = 1, -1
+    ii, jj = np.nonzero(zones[k, s])
+    np.testing.assert_allclose(d[k, s, 0], jj.mean() * map1.cell_km, rtol=1e-12)
+    np.testing.assert_allclose(d[k, s, 1], ii.mean() * map1.cell_km, rtol=1e-12)
+    np.testing.assert_allclose(d[k, s, 2], np.sqrt(ii.size / np.pi) * map1.cell_km,
+                               rtol=1e-12)

@@ -10,8 +10,8 @@ import pytest
 
 import uah_jax
 from uah_jax.scenario import Scenario, TerrainSpec, Threat
-from uah_jax.threats import _forecast as fmod
-from uah_jax.threats.diffusion import diffusion_kernel
+from uah_jax.threats.diffusion import diffusion_kernel, slice_kernels
+from uah_jax.threats.forecast import stages
 from uah_jax.threats.slots import threat_slots
 
 HERE = os.path.dirname(__file__)
@@ -92,18 +92,18 @@ def test_paper_reading_is_unchanged_bit_for_bit():
 def test_loop_over_coverage_and_sigma_compiles_once(key):
     sc = flat(TWO)
     opts = dict(horizon_h=0.2, max_sigma=3.0, particles=24, crop_cells=40, distance_rows=40)
-    before = fmod._zone_stage_jit._cache_size()
+    before = stages.zones_program._cache_size()
     taus = []
     for c in (0.8, 0.9, 0.95):
         for s in (1.0, 2.0, 3.0):
             taus.append(np.asarray(uah_jax.forecast(key, sc, coverage=c, sigma=s, **opts).tau))
-    assert fmod._zone_stage_jit._cache_size() - before == 1
+    assert stages.zones_program._cache_size() - before == 1
     assert not np.array_equal(taus[0], taus[-1])
     # t0 and states reach the program as data too
     st = uah_jax.threats.initial_states(sc)._replace(x=jnp.asarray([25.0, 30.0]))
     uah_jax.forecast(key, sc, 0.5, states=st, coverage=0.7, sigma=0.5, obs_sigma_km=0.5,
                      flat_deg=1.0, lookahead_cells=2.0, mu=0.1, **opts)
-    assert fmod._zone_stage_jit._cache_size() - before == 1
+    assert stages.zones_program._cache_size() - before == 1
 
 
 def test_vmap_over_coverage_equals_loop(key):
@@ -148,7 +148,7 @@ def test_option_validation(kw, match, key):
 
 
 def test_slice_kernels_grow_with_sqrt_time():
-    ks = np.asarray(fmod.slice_kernels(1.0, 0.0, 2.0, 31, 1 / 30, radius=6))
+    ks = np.asarray(slice_kernels(1.0, 0.0, 2.0, 31, 1 / 30, radius=6))
     assert ks.shape == (31, 13, 13)
     assert ks[0, 6, 6] == 1.0 and ks[0].sum() == 1.0  # no diffusion at t0
     np.testing.assert_array_equal(ks[30], diffusion_kernel(1.0, sigma=2.0))  # 1 h: full sigma
@@ -156,7 +156,7 @@ def test_slice_kernels_grow_with_sqrt_time():
     ref = diffusion_kernel(1.0, sigma=s_t)
     r = ref.shape[0] // 2
     np.testing.assert_allclose(ks[10, 6 - r:7 + r, 6 - r:7 + r], ref, rtol=1e-6)
-    none = np.asarray(fmod.slice_kernels(1.0, 0.0, 2.0, 31, 1 / 30, radius=6, growth="none"))
+    none = np.asarray(slice_kernels(1.0, 0.0, 2.0, 31, 1 / 30, radius=6, growth="none"))
     np.testing.assert_array_equal(none, diffusion_kernel(1.0, sigma=2.0))
 
 

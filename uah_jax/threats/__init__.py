@@ -1,19 +1,17 @@
 """Ground threats: the motion model, Monte Carlo forecasts, no-fly zones, distance fields,
-and the fields the cost consumes (static and gridded)."""
+and the fields the cost consumes (static and gridded).
+
+``uah_jax.threats.forecast`` is the forecast's package (``uah_jax/threats/forecast/``:
+config → inputs → stages → result → api); the function is
+:func:`uah_jax.forecast` (``uah_jax.threats.forecast.forecast``)."""
 
 from uah_jax.threats._disc_field import DiscField, disc_field
-from uah_jax.threats._forecast import (
-    Forecast,
-    ForecastConfig,
-    ForecastParams,
-    add_table,
-    default_horizon,
-    forecast,
-    forecast_zones,
-)
 from uah_jax.threats.diffusion import diffuse, diffusion_kernel
 from uah_jax.threats.distance import distance_transform, distance_transform_full
 from uah_jax.threats.field import StaticField, ThreatField, static_field
+from uah_jax.threats.forecast.api import add_table, default_horizon, forecast_zones
+from uah_jax.threats.forecast.config import ForecastConfig, ForecastParams
+from uah_jax.threats.forecast.result import Forecast
 from uah_jax.threats.grid_field import GridField
 from uah_jax.threats.motion import (
     SPEED_MODELS,
