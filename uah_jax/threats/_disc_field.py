@@ -1,8 +1,8 @@
 """A fast, approximate forecast field: each zone as a disc moving smoothly in time.
 
 :class:`~uah_jax.threats.grid_field.GridField` is exact but costs ~100 table reads per
-evaluation point (4 corners × 2 slices × K threats × (distance, height)); XLA's CPU
-gather makes that ~10× slower than the static field's few flops. :class:`DiscField`
+evaluation point (4 corners × 2 slices × K threats × (distance, height)); on CPU,
+XLA's gather makes that far slower than the static field's few flops. :class:`DiscField`
 needs no reads at all: each threat's zone is summarised at every slice by its centroid,
 its equal-area radius and the terrain height at the centroid, and each of these is
 fitted over the horizon by a polynomial in time (least squares, ``degree`` 4 by
@@ -24,6 +24,7 @@ from typing import NamedTuple
 import jax.numpy as jnp
 import numpy as np
 
+from uah_jax._checks import check_int
 from uah_jax.threats.grid_field import FAR_KM
 
 __all__ = ["DiscField", "disc_field"]
@@ -71,8 +72,7 @@ def disc_field(forecast, degree: int = 4) -> DiscField:
     Raises:
         ValueError: for a negative ``degree``.
     """
-    if isinstance(degree, bool) or not isinstance(degree, int) or degree < 0:
-        raise ValueError(f"`degree` (={degree!r}) must be an integer >= 0")
+    check_int("degree", degree, 0)
     zc = np.asarray(forecast.zone_crop)  # [K, S, C, C]
     org = np.asarray(forecast.origin)  # [K, S, 2]
     times = np.asarray(forecast.times, np.float64)

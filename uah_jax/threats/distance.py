@@ -213,8 +213,8 @@ def zone_distance_keys(zones, origin, shape: tuple[int, int], cell_km, heights, 
     node, packed with that node's quantised terrain height, for zones held in crops.
 
     The forecast keeps each (threat, slice) zone in a ``[C, C]`` crop at ``origin``
-    (zones are small; see :mod:`uah_jax.threats._forecast`). The same two exact passes as
-    :func:`distance_transform_full`, arranged for that case:
+    (zones are small; see :mod:`uah_jax.threats.forecast.stages`). The same two exact
+    passes as :func:`distance_transform_full`, arranged for that case:
 
     1. row pass inside the crop (running max/min of the zone columns), extended to the
        full width analytically (left of the crop the nearest zone cell of a row is its
@@ -245,7 +245,8 @@ def zone_distance_keys(zones, origin, shape: tuple[int, int], cell_km, heights, 
         ``(d^2 << hb) | q`` (squared distance in cells, quantised height) that
         :func:`decode_keys` turns into distances and heights with ``code``. Keep the
         two in separate jitted programs where speed matters: fused, XLA recomputes the
-        chain of mins for each decoded output (see :func:`uah_jax.threats._forecast`).
+        chain of mins for each decoded output (see
+        :func:`uah_jax.threats.forecast.stages.table_stage`).
     """
     zones = jnp.asarray(zones, bool)
     n, c, c2 = zones.shape

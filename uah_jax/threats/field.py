@@ -15,7 +15,7 @@ arrays ``[P]`` and returning ``[K, P]`` arrays (squared horizontal distance in k
 height in m; threats first so that the long point axis is the minor, vectorised one) is
 a threat field. The cost calls only that, so it never cares which kind it
 gets: :class:`StaticField` (threats that do not move: analytic distance to a point, a few
-flops) here, and the gridded forecast field of :mod:`uah_jax.threats._forecast`.
+flops) here, and the gridded forecast field of :mod:`uah_jax.threats.forecast`.
 A field may also offer ``segment_min(ax, ay, ta, bx, by, tb) -> [K, M]``, the exact
 smallest distance from each straight segment (flown from time ``ta`` to ``tb``) to each
 threat; :func:`uah_jax.assess` judges the whole flown path with it (fields without it are

@@ -9,15 +9,15 @@ squared distance and the height of every threat.
 Layout (docs/model.md §5.9: the threat term is bound by table reads): the table is
 ``[H, W, S, K, 2]`` (distance km, height m), so for one point the two neighbouring slices
 of all K threats at one grid node are ``4K`` contiguous numbers, read as two rows of
-``2K`` (one per slice; faster on CPU than one read of ``4K``): eight row reads per point
-(two per corner of its cell), instead of ``8K`` scattered reads from ``[K, S, H, W]``
-arrays. float32 by default; float16 (the forecast's ``field_dtype``)
+``2K`` (one per slice; on CPU two narrower gathers beat one of ``4K``): eight row reads
+per point (two per corner of its cell), instead of ``8K`` scattered reads from
+``[K, S, H, W]`` arrays. float32 by default; float16 (the forecast's ``field_dtype``)
 halves the memory, rounds by 2^-11 relative (0.02 km at 40 km, 0.25 km at 400 km;
-heights 0.5 m at 1000 m) and on CPU read ~2x slower (the conversion runs inside XLA's
-gather loop; measured with the earlier one-block reads). Even so, the table reads make
-this field, read through the columns, ~7x slower in the cost than
-:class:`~uah_jax.threats.field.StaticField` (``benchmarks/bench_cost.py``); the approximate
-:class:`~uah_jax.threats._disc_field.DiscField` needs no reads. Distances are stored
+heights 0.5 m at 1000 m) and is slower to read on CPU (the conversion runs inside XLA's
+gather loop). Even read through the columns, the table reads make this field slower in
+the cost than :class:`~uah_jax.threats.field.StaticField` (``benchmarks/bench_cost.py``
+measures both); the approximate :class:`~uah_jax.threats._disc_field.DiscField` needs no
+reads. Distances are stored
 clipped to :data:`FAR_KM` (so an empty zone, whose distance is +inf, reads as "very far"
 and interpolation never meets inf).
 """
@@ -117,8 +117,8 @@ def _read(rows, r0, ns: int, fs, k: int):
     time with weight ``fs [P]`` -> ``[P, K, 2]`` float32.
 
     One gather per slice, of rows of ``2K`` numbers: the same values as one read of both
-    slices' ``4K`` contiguous numbers, and on CPU the exact forecast cost measured 1.1x
-    (Map 1) to 1.3x (Map 2) faster with the column form, 1.2-1.5x with the corners."""
+    slices' ``4K`` contiguous numbers, and faster on CPU, with the column form and with
+    the corners alike (``benchmarks/bench_cost.py``)."""
     g0 = rows[r0].reshape((-1, k, 2)).astype(jnp.float32)
     if ns == 1:
         return g0
@@ -142,8 +142,8 @@ class GridColumns(NamedTuple):
     fractions of the segments between them, eq. 1), so each point's column pair and
     x-weight are known when the problem is made. Interpolating the table there once
     (``[P, H, S K 2]``) leaves two nodes to read per point (rows ``i0`` and ``i0 +
-    1``) instead of four, which roughly halves the cost of an exact forecast field (the
-    table reads are ~95 % of it). Equal to :meth:`GridField.sample` up to float32
+    1``) instead of four: half the table reads, which are most of the cost of an exact
+    forecast field. Equal to :meth:`GridField.sample` up to float32
     rounding (the same trilinear interpolation, x first).
 
     Attributes:

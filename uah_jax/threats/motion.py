@@ -57,7 +57,7 @@ A threat's state is its position (x, y) km, its compass heading index h in 0..7
 
 Everything is a pure function of ``(key, state, params, terrain, t)``: one step jits, a
 trajectory is a ``lax.scan`` and particles/threats are ``vmap`` (see
-:mod:`uah_jax.threats._forecast`).
+:mod:`uah_jax.threats.forecast`).
 
 References: Wang et al., eqs. 2–16, Tables 1 and 3.
 """
@@ -71,6 +71,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from uah_jax._checks import check_choice, check_float, check_int
 from uah_jax.scenario import MotionParams, Scenario
 from uah_jax.terrain import Terrain
 from uah_jax.threats.slots import threat_slots
@@ -188,18 +189,14 @@ def step_params(motion: MotionParams, intention: int, *, dt: float, t_total: flo
         ValueError: for a bad ``intention``, ``dt``, ``t_total``, ``flat_deg``,
             ``lookahead_km`` or ``speed_model``.
     """
-    if speed_model not in SPEED_MODELS:
-        raise ValueError(f"`speed_model` (={speed_model!r}) must be one of {SPEED_MODELS}")
-    if intention not in (1, 2) or isinstance(intention, bool):
-        raise ValueError(f"`intention` (={intention!r}) must be 1 or 2")
-    for name, v, lo in (("dt", dt, 0.0), ("t_total", t_total, 0.0)):
-        if not (math.isfinite(v) and v > lo):
-            raise ValueError(f"`{name}` (={v!r}) must be a finite number > 0")
-    if not (math.isfinite(flat_deg) and 0 <= flat_deg < motion.max_slope_deg):
+    check_choice("speed_model", speed_model, SPEED_MODELS)
+    check_int("intention", intention, 1, 2)
+    check_float("dt", dt, 0.0, lo_open=True)
+    check_float("t_total", t_total, 0.0, lo_open=True)
+    if not check_float("flat_deg", flat_deg, 0.0) < motion.max_slope_deg:
         raise ValueError(f"`flat_deg` (={flat_deg!r}) must be in [0, max_slope_deg="
                          f"{motion.max_slope_deg})")
-    if not (math.isfinite(lookahead_km) and lookahead_km >= 0):
-        raise ValueError(f"`lookahead_km` (={lookahead_km!r}) must be >= 0")
+    check_float("lookahead_km", lookahead_km, 0.0)
     return jax.tree.map(jnp.asarray, _step_params_np(
         motion, intention, dt=dt, t_total=t_total, flat_deg=flat_deg,
         lookahead_km=lookahead_km, slope_block=slope_block, mobile=mobile,

@@ -14,6 +14,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from uah_jax._checks import check_int
 from uah_jax.scenario import THREAT_KINDS, MotionParams, Scenario
 
 __all__ = ["ThreatSlots", "threat_slots"]
@@ -77,9 +78,7 @@ def threat_slots(scenario: Scenario, pad_to: int | None = None) -> ThreatSlots:
     if pad_to is None:
         size = n
     else:
-        if isinstance(pad_to, bool) or not isinstance(pad_to, (int, np.integer)):
-            raise ValueError(f"`pad_to` (={pad_to!r}) must be None or an integer")
-        size = int(pad_to)
+        size = check_int("pad_to", pad_to, 0)
     if size < n:
         raise ValueError(f"`pad_to` (={pad_to}) must be >= the number of threats ({n})")
     x = np.full(size, scenario.bounds[0], np.float32)
