@@ -19,7 +19,8 @@ from uah_jax.mission import (
 from uah_jax.mission import driver as _driver
 from uah_jax.mission import world as _world
 from uah_jax.scenario import MotionParams, MotionTable, Scenario, TerrainSpec, Threat
-from uah_jax.threats import _forecast
+from uah_jax.threats import picture as _picture
+from uah_jax.threats.forecast import stages
 
 FAST = MotionTable(gun=MotionParams(0.98, 0.97, 0.99, 0.45, 0.99, 50.0, 60.0))
 FOPTS = dict(particles=16, crop_cells=40, distance_rows=40)
@@ -129,8 +130,8 @@ def test_replanning_does_not_recompile():
             n_waypoints=5, forecast_options=FOPTS, world_key=jax.random.key(5))
     assert m.n_replans >= 1
     assert TRACES["n"] <= 1  # 0 if an earlier test compiled these shapes already
-    programs = (_forecast._zone_stage_jit, _forecast._keys_stage_jit,
-                _driver._forecast_margins, _driver._assess)
+    programs = (stages.zones_program, stages.keys_program,
+                _picture._forecast_margins, _driver._assess)
     before = [p._cache_size() for p in programs]
     TRACES["n"] = 0
     m2 = fly(jax.random.key(3), CROSS, strategy="replan", planner=near_straight,

@@ -25,7 +25,9 @@ from uah_jax.mission import (
 )
 from uah_jax.mission import driver as _driver
 from uah_jax.scenario import MotionParams, MotionTable, NoFlyZone, Scenario, TerrainSpec, Threat
-from uah_jax.threats import _forecast, polygon_field
+from uah_jax.threats import picture as _picture
+from uah_jax.threats import polygon_field
+from uah_jax.threats.forecast import stages
 
 pytest.importorskip("pyproj")
 from uah_jax.geo import Geo  # noqa: E402
@@ -180,8 +182,8 @@ def test_evaluate_plans_counts_the_zone_as_fly_does(straight):
 def test_replanning_with_zones_does_not_recompile():
     m = _fly("replan", key=2, world=6)
     assert m.n_replans >= 1
-    programs = (_forecast._zone_stage_jit, _forecast._keys_stage_jit,
-                _driver._assess, _driver._forecast_margins, _driver._field_margins)
+    programs = (stages.zones_program, stages.keys_program,
+                _driver._assess, _picture._forecast_margins, _picture._field_margins)
     caches = [p._cache_size() for p in programs]
     TRACES["n"] = 0
     m2 = _fly("replan", key=3, world=7)

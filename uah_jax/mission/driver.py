@@ -1,36 +1,35 @@
 """The predict–plan–warn–replan loop of the paper's Fig. 2 (sec. 3, sec. 5).
 
-:func:`fly` is a thin Python loop over simulated time around jitted pure functions
-(the forecast, the planner's solve, ``assess``, the world step, the warning check):
+A mission is a loop over an immutable :class:`FlightState`, in the shape of blackjax's
+``run_inference_algorithm``: ``state, info = flight.init(key, world_key)``, then
+``state, info = flight.step(key, state)`` once per control step until ``state.done``;
+:func:`fly` runs that loop and folds the infos into a :class:`~uah_jax.mission.Mission`
+record. One step is four small functions of explicit inputs:
 
-1. **pre-plan**: predict the threats from their states at ``t = 0`` (the scenario's
-   threats) and plan S → T;
+1. **plan** (:meth:`Flight.plan`): the helicopter's picture of the threats
+   (:class:`~uah_jax.threats.picture.ThreatPicture`: the forecast's no-fly zones or the
+   threats as static discs, with the scenario's no-fly polygons) completed for planning,
+   and a plan from the given start and time to T with the same n (the new picture, start
+   and time reach the compiled solve as data, so nothing recompiles); a replan keeps the
+   rest of the previous plan if the new one is not better against the newest picture;
 2. **fly** one control step (default one forecast slice, 2 simulated minutes) at the
    UAH's constant speed along the plan; the true threats move (one realisation of the
-   motion model from a separate world key, :mod:`uah_jax.mission.world`);
+   motion model from the world key, :mod:`uah_jax.mission.world`);
 3. **observe** them (position noise ``obs_sigma_km``, intentions known) and refresh the
-   forecast's zones from the observation every ``predict_every`` steps, with the same
-   number of slices as the pre-plan's (its horizon reaches past the pre-plan's arrival
-   at T), computed only up to just past the plan's arrival (``forecast_zones(live_h=)``;
-   a replan first extends it to the whole horizon, same key); the distance table is
-   computed only when a plan is made;
-4. **warn**: if a point of the rest of the plan, timed at the UAH's speed, comes within
-   a threat's R_max (or a no-fly zone's margin) of the newest forecast's zones
+   picture every ``predict_every`` steps (a forecast with the pre-plan's number of
+   slices, computed only up to just past the plan's arrival: the warning check needs no
+   more, and a replan recomputes it whole with the same key);
+4. **check** for a collision warning: a point of the rest of the plan, timed at the UAH's
+   speed, within a threat's R_max (or a no-fly zone's margin) of the newest picture
    (``d_b <= R_max`` at its arrival time) within ``lookahead_h`` (default: the whole
    rest) — with ``warn="new"`` (default) only where that conflict is new or deeper than
-   in the field the plan was made against (the plan "meets a changed zone") — record a
-   collision warning point at the current position and **replan** from it to T with the
-   same n: the new forecast, start and time reach the compiled solve as data, so
-   nothing recompiles;
-5. stop at T (or at ``max_steps``); the :class:`~uah_jax.mission.Mission` record holds
-   every plan, warning, cost breakdown, the flown track, the true threat tracks and the
-   **true exposure** (:mod:`uah_jax.mission._exposure`).
+   in the picture the plan was made against (the plan "meets a changed zone"). A warning
+   records the current position as the warning point and replans from it (step 1).
 
-A scenario's static no-fly zones (``Scenario.zones``, ``docs/model.md`` §10.5) are part
-of every field a plan is made against and the warning check reads (``add_zones`` on the
-forecast's or the static threats' field, the same polygon arrays at every refresh, so
-the shapes stay fixed), and of the true exposure; the record's per-threat arrays run
-over the K threats and then the Z zones (``docs/model.md`` §7).
+The mission stops at T (or at ``max_steps``); the record holds every plan, warning, cost
+breakdown, the flown track, the true threat tracks and the **true exposure**
+(:mod:`uah_jax.mission._exposure`). The record's per-threat arrays run over the K threats
+and then the Z zones (``docs/model.md`` §7).
 
 Strategies (same world key → same true threats):
 ``"static"``: plan once against the threats' initial positions as static threats;
@@ -46,7 +45,10 @@ The planner is a parameter: any ``planner(key, problem) -> PlanOutcome`` (see
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import math
+import signal
+import threading
 import time
 from collections.abc import Callable
 from typing import Any, NamedTuple
@@ -55,25 +57,35 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from uah_jax import optim
+from uah_jax._checks import check_choice, check_float, check_int, check_optional_int
 from uah_jax._clock import CompileClock
-from uah_jax.cost import decode, make_problem, path_objective
+from uah_jax.cost.problem import decode, make_problem
+from uah_jax.cost.terms import path_objective
 from uah_jax.mission import world as _world
 from uah_jax.mission._exposure import exposure as _exposure
 from uah_jax.mission.record import Mission, PlanRecord
+from uah_jax.optim.api import converged_at, solve
+from uah_jax.optim.registry import ALGORITHMS
 from uah_jax.plan import assess
-from uah_jax.scenario import THREAT_KINDS, Scenario
-from uah_jax.threats import _forecast
-from uah_jax.threats.field import StaticField
+from uah_jax.plan.planner import plan_path
+from uah_jax.scenario import Scenario
 from uah_jax.threats.motion import ThreatState, initial_states
-from uah_jax.threats.polygons import PolygonField, polygon_field, stack_fields, zone_edges
-from uah_jax.threats.slots import threat_slots
+from uah_jax.threats.picture import PictureView, ThreatPicture, threat_picture
+from uah_jax.threats.polygons import PolygonField, zone_edges
 
-__all__ = ["fly", "STRATEGIES", "WARNINGS", "PlanOutcome", "optim_planner",
-           "recommended_planner", "default_forecast_options"]
+__all__ = ["fly", "flight", "Flight", "FlightConfig", "FlightState", "FlightInfo",
+           "STRATEGIES", "WARNINGS", "PlanOutcome", "Planner", "optim_planner",
+           "recommended_planner", "default_forecast_options", "Polyline", "polyline",
+           "exposure_of"]
 
 #: The strategies :func:`fly` compares (``docs/model.md``, replanning driver).
 STRATEGIES = ("static", "predict", "replan", "static-replan")
+
+#: The collision-warning criteria of :func:`fly` (``docs/model.md`` §7).
+WARNINGS = ("new", "any")
+
+#: The timers of a mission record (``Mission.timings``), without ``total``.
+TIMERS = ("forecast", "table", "solve", "check", "world", "assess", "compile")
 
 
 class PlanOutcome(NamedTuple):
@@ -92,8 +104,28 @@ class PlanOutcome(NamedTuple):
     n_evals: Any
 
 
+@dataclasses.dataclass(frozen=True)
+class Planner:
+    """A named planner: ``planner(key, problem) -> PlanOutcome``, with the name and
+    options a mission record keeps (``Mission.options["planner"]``, ``"planner_options"``).
+
+    Attributes:
+        algo: the planner's name (an :data:`uah_jax.optim.ALGORITHMS` name or
+            ``"plan_path"``).
+        options: its options (JSON-able).
+        fn: ``fn(key, problem) -> PlanOutcome``.
+    """
+
+    algo: str
+    options: dict
+    fn: Callable
+
+    def __call__(self, key, problem) -> PlanOutcome:
+        return self.fn(key, problem)
+
+
 def optim_planner(algo: str = "cts-abc-anchored", *, objective=path_objective,
-                  **options) -> Callable:
+                  **options) -> Planner:
     """A planner around :func:`uah_jax.optim.solve` (any registry algorithm).
 
     Args:
@@ -102,38 +134,31 @@ def optim_planner(algo: str = "cts-abc-anchored", *, objective=path_objective,
         **options: the algorithm's options (``colony_size``, ``max_iter``, ``limit``, ...).
 
     Returns:
-        ``planner(key, problem) -> PlanOutcome``.
+        a :class:`Planner`.
     """
-    if algo not in optim.ALGORITHMS:
-        raise ValueError(f"`algo` (={algo!r}) must be one of {sorted(optim.ALGORITHMS)}")
+    if algo not in ALGORITHMS:
+        raise ValueError(f"`algo` (={algo!r}) must be one of {sorted(ALGORITHMS)}")
 
-    def planner(key, problem):
-        r = optim.solve(algo, key, objective, problem.lower, problem.upper, data=problem,
-                        **options)
+    def run(key, problem):
+        r = solve(algo, key, objective, problem.lower, problem.upper, data=problem, **options)
         return PlanOutcome(r.best_x, r.history, r.converged_at, r.n_evals)
 
-    planner.algo = algo
-    planner.options = dict(options)
-    return planner
+    return Planner(algo, dict(options), run)
 
 
-def recommended_planner(**options) -> Callable:
+def recommended_planner(**options) -> Planner:
     """A planner around the recommended :func:`uah_jax.plan_path` (its options:
     ``colony_size``, ``max_evals``, ``restarts``, ...).
 
     Returns:
-        ``planner(key, problem) -> PlanOutcome`` (iterations to converge from its
-        history, as :func:`uah_jax.optim.converged_at`).
+        a :class:`Planner` (iterations to converge from its history, as
+        :func:`uah_jax.optim.converged_at`).
     """
-    from uah_jax.plan import plan_path
-
-    def planner(key, problem):
+    def run(key, problem):
         r = plan_path(key, problem, **options)
-        return PlanOutcome(r.E, r.history, optim.converged_at(r.history), r.n_evals)
+        return PlanOutcome(r.E, r.history, converged_at(r.history), r.n_evals)
 
-    planner.algo = "plan_path"
-    planner.options = dict(options)
-    return planner
+    return Planner("plan_path", dict(options), run)
 
 
 def default_forecast_options() -> dict:
@@ -141,39 +166,20 @@ def default_forecast_options() -> dict:
     return dict(particles=256)
 
 
-_assess = jax.jit(assess)
+class Polyline(NamedTuple):
+    """A path flown at constant speed: its points and cumulative 3-D arc length.
 
+    Attributes:
+        pts: ``[m, 3]`` (x km, y km, z m).
+        cum: ``[m]`` arc length at each point, km (z converted from m).
+    """
 
-@jax.jit
-def _field_margins(field, x, y, t):
-    """``[K + Z, P]`` km: ``d_b - R_max`` of every slot of a threat field at the points
-    (+inf for inactive slots)."""
-    d2, _ = field.sample(x, y, t)
-    margin = jnp.sqrt(d2) - field.radius[:, None]
-    return jnp.where(field.active[:, None], margin, jnp.inf)
-
-
-@jax.jit
-def _forecast_margins(fc, zone_f, x, y, t):
-    """``[K + Z, P]`` km: ``d_b - R_max`` against a forecast's zones (exact point-to-zone
-    distances, :meth:`~uah_jax.threats.Forecast.distance_at`; no distance table) and the
-    scenario's polygon zones (``zone_f``, or ``None``)."""
-    m = fc.distance_at(x, y, t) - fc.radius[:, None]
-    if zone_f is not None:
-        m = jnp.concatenate([m, _field_margins(zone_f, x, y, t)], axis=0)
-    return m
-
-
-#: The collision-warning criteria of :func:`fly` (``docs/model.md`` §7).
-WARNINGS = ("new", "any")
-
-
-class _Path(NamedTuple):
-    pts: np.ndarray  # [n+2, 3]
-    cum: np.ndarray  # [n+2] 3-D arc length, km
+    pts: np.ndarray
+    cum: np.ndarray
 
     @property
     def length(self) -> float:
+        """The 3-D length, km."""
         return float(self.cum[-1])
 
     def at(self, s):
@@ -185,38 +191,334 @@ class _Path(NamedTuple):
         return self.pts[i] + f[..., None] * (self.pts[i + 1] - self.pts[i])
 
 
-def _path(waypoints) -> _Path:
+def polyline(waypoints) -> Polyline:
+    """The :class:`Polyline` through ``waypoints [m, 3]`` (x km, y km, z m)."""
     p = np.asarray(waypoints, np.float64)
     d = np.diff(p, axis=0) * np.array([1.0, 1.0, 1e-3])
-    return _Path(p, np.concatenate([[0.0], np.cumsum(np.sqrt((d**2).sum(-1)))]))
+    return Polyline(p, np.concatenate([[0.0], np.cumsum(np.sqrt((d**2).sum(-1)))]))
 
 
-def _zone_discs(fc) -> np.ndarray:
-    """``[K, S, 3]`` (centre x, y km, equal-area radius km) of a forecast's zones."""
-    zc = np.asarray(fc.zone_crop)
-    org = np.asarray(fc.origin)
-    cell = float(fc.cell_km)
-    c = zc.shape[-1]
-    ii, jj = np.mgrid[:c, :c]
-    n = zc.sum(axis=(2, 3)).astype(np.float64)
-    safe = np.maximum(n, 1.0)
-    ci = (zc * ii).sum(axis=(2, 3)) / safe + org[..., 0]
-    cj = (zc * jj).sum(axis=(2, 3)) / safe + org[..., 1]
-    r = np.sqrt(n / np.pi) * cell
-    return np.stack([float(fc.x_min) + cj * cell, float(fc.y_min) + ci * cell, r], axis=-1)
+@dataclasses.dataclass(frozen=True)
+class FlightConfig:
+    """The settings of one mission, fixed for its whole flight (see :func:`fly`)."""
+
+    strategy: str = "replan"
+    n_waypoints: int = 16
+    segment_samples: int = 4
+    control_slices: int = 1
+    predict_every: int = 1
+    obs_sigma_km: float = 0.5
+    lookahead_h: float | None = None
+    warn: str = "new"
+    warn_tol_km: float = 1.0
+    max_steps: int = 1
+    max_replans: int | None = None
+    forecast_options: dict = dataclasses.field(default_factory=dict)
+    horizon_h: float = 1.0
+    dt_h: float = 2.0 / 60.0
+
+    @property
+    def control_h(self) -> float:
+        """One control step, h."""
+        return self.control_slices * self.dt_h
+
+    @property
+    def replanning(self) -> bool:
+        """True for the strategies that check for warnings and replan."""
+        return self.strategy in ("replan", "static-replan")
 
 
-def _static(xy, terrain, slots) -> StaticField:
-    xy = jnp.asarray(xy, jnp.float32)
-    return StaticField(xy, terrain.height(xy[:, 0], xy[:, 1]).astype(jnp.float32),
-                       jnp.asarray(slots.radius), jnp.asarray(slots.kind),
-                       jnp.asarray(slots.active))
+class FlightState(NamedTuple):
+    """A mission between two control steps (immutable).
+
+    Attributes:
+        world_key: typed key of the true world.
+        step: control steps flown.
+        t: time of the last control step, h.
+        m: motion steps of the true world simulated so far.
+        true: the true threats now (:class:`~uah_jax.threats.ThreatState` ``[K]``).
+        path: the current plan as a :class:`Polyline`.
+        s_on: km flown along ``path``.
+        view: the newest picture of the threats.
+        plan_view: the picture the current plan was made against (``warn="new"``'s
+            baseline).
+        n_plans: plans made so far (the pre-plan included).
+        done: the mission reached T.
+    """
+
+    world_key: Any
+    step: int
+    t: float
+    m: int
+    true: ThreatState
+    path: Polyline
+    s_on: float
+    view: PictureView
+    plan_view: PictureView
+    n_plans: int
+    done: bool
 
 
-def _check_int(name, v, lo):
-    if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < lo:
-        raise ValueError(f"`{name}` (={v!r}) must be an integer >= {lo}")
-    return int(v)
+class FlightInfo(NamedTuple):
+    """What one control step recorded.
+
+    Attributes:
+        t: the time, h (the arrival time on the last step).
+        position: ``[3]`` the UAH's position then.
+        threat_xy: ``[K, 2]`` true threat positions then.
+        observed_xy: ``[K, 2]`` their observation (the true ones on arrival).
+        plan: the :class:`~uah_jax.mission.PlanRecord` made at this step, or ``None``.
+        timings: seconds spent per timer (:data:`TIMERS`).
+    """
+
+    t: float
+    position: np.ndarray
+    threat_xy: np.ndarray
+    observed_xy: np.ndarray
+    plan: PlanRecord | None
+    timings: dict
+
+
+_assess = jax.jit(assess)
+
+
+class _Timers:
+    """Per-step timers that keep JAX's compilation apart (``compile``)."""
+
+    def __init__(self, clock: CompileClock):
+        self.clock, self.s = clock, dict.fromkeys(TIMERS, 0.0)
+
+    @contextlib.contextmanager
+    def __call__(self, name: str):
+        with self.clock.section() as sec:
+            yield sec
+        self.s[name] += sec.run_s
+        self.s["compile"] += sec.compile_s
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class Flight:
+    """One mission's fixed parts and its step functions (module docstring).
+
+    Build it with :func:`flight`. ``init`` and ``step`` take the helicopter's key first
+    (forecasts and solves draw from ``fold_in`` of its halves by plan and observation
+    index), so a mission is a pure function of its two keys and the scenario.
+    """
+
+    scenario: Scenario
+    config: FlightConfig
+    picture: ThreatPicture
+    planner: Callable
+    world_params: Any
+    clock: CompileClock = dataclasses.field(default_factory=CompileClock)
+
+    # -- the four steps -------------------------------------------------------------
+    def plan(self, key, view: PictureView, index: int, start, t: float, tm: _Timers, *,
+             warning=None, old_margin=None, old_path: Polyline | None = None):
+        """Plan ``index`` from ``start`` at ``t`` against ``view`` completed for planning:
+        ``(record, polyline, view)``."""
+        cfg, sc, k_plan = self.config, self.scenario, jax.random.split(key)[0]
+        with tm("forecast"):
+            view = self.picture.complete(view)
+        with tm("table"):
+            view = self.picture.with_table(view)
+        problem = make_problem(sc, field=view.field, n_waypoints=cfg.n_waypoints,
+                               segment_samples=cfg.segment_samples, t0=t, start=start)
+        with tm("solve") as sec:
+            out = self.planner(jax.random.fold_in(k_plan, index), problem)
+            E = np.asarray(jax.block_until_ready(out.E))
+        solve_s = sec.run_s  # the optimisation time, without compilation
+        t1 = time.perf_counter()
+        a = jax.device_get(_assess(problem, jnp.asarray(E)))
+        n_slots = len(self.picture.radius)
+        kept, old_cost, old_intr = False, float("nan"), np.zeros(n_slots, np.int32)
+        if old_path is not None:
+            # The rest of the previous plan on the new planes: keep it if the new plan
+            # is not better (J against the newest picture), so a replan never makes
+            # the plan worse than flying on.
+            xs = np.asarray(problem.xs, np.float64)
+            e_old = np.concatenate([np.interp(xs, old_path.pts[:, 0], old_path.pts[:, 1]),
+                                    np.interp(xs, old_path.pts[:, 0], old_path.pts[:, 2])])
+            e_old = np.clip(e_old, np.asarray(problem.lower), np.asarray(problem.upper))
+            a_old = jax.device_get(_assess(problem, jnp.asarray(e_old, jnp.float32)))
+            old_cost, old_intr = float(a_old.cost), np.asarray(a_old.intrusions)
+            if not float(a.cost) <= old_cost:
+                kept, E, a = True, e_old.astype(np.float32), a_old
+        wps = np.asarray(decode(problem, jnp.asarray(E)), np.float64)
+        tm.s["assess"] += time.perf_counter() - t1
+        zt, zd = self.picture.zone_record(view)
+        terms = {nm: float(getattr(a.terms, nm)) for nm in ("f1", "f2", "f3", "g1", "g2", "g3")}
+        rec = PlanRecord(index=index, t0_h=float(t), start=np.asarray(start, np.float64),
+                         E=E, waypoints=wps, terms=terms, cost=float(a.cost),
+                         feasible=bool(a.feasible), clear=bool(a.clear),
+                         success=bool(a.success), closest_km=np.asarray(a.closest),
+                         intrusions=np.asarray(a.intrusions), iterations=int(out.converged_at),
+                         n_evals=int(out.n_evals), solve_s=solve_s,
+                         history=np.asarray(out.history, np.float64),
+                         warning_point=None if warning is None else np.asarray(warning),
+                         old_margin_km=np.full(n_slots, np.nan)
+                         if old_margin is None else old_margin,
+                         old_cost=old_cost, old_intrusions=old_intr, kept_previous=kept,
+                         field_kind=self.picture.kind, zone_times=zt, zone_disc=zd)
+        return rec, polyline(wps), view
+
+    def fly_step(self, state: FlightState, tm: _Timers):
+        """The true world over one control step and the UAH along its plan:
+        ``(state, info)`` (``info.observed_xy`` not yet set unless arrived)."""
+        cfg, wp = self.config, self.world_params
+        terrain = self.scenario.terrain_model()
+        remaining = state.path.length - state.s_on
+        adv = self.scenario.uah.speed_kmh * cfg.control_h
+        prev = true = state.true
+        m = state.m
+        with tm("world"):
+            for _ in range(cfg.control_slices):
+                true = _world.world_step(state.world_key, m, true, wp, terrain,
+                                         jnp.asarray(m, jnp.float32) * wp.dt[0])
+                m += 1
+        state = state._replace(step=state.step + 1, m=m, true=true)
+        if adv >= remaining:  # arrives at T inside this step
+            frac = remaining / adv if adv > 0 else 1.0
+            t_arr = state.t + remaining / self.scenario.uah.speed_kmh
+            xy = (1 - frac) * _xy(prev) + frac * _xy(true)
+            return (state._replace(done=True),
+                    FlightInfo(t_arr, state.path.at(state.path.length), xy, xy, None, tm.s))
+        s_on, t = state.s_on + adv, state.t + cfg.control_h
+        state = state._replace(s_on=s_on, t=t)
+        return state, FlightInfo(t, state.path.at(s_on), _xy(true), None, None, tm.s)
+
+    def observe(self, key, state: FlightState, tm: _Timers):
+        """The observation after this step and, every ``predict_every`` steps of a
+        replanning strategy, the refreshed picture: ``(state, observed)``."""
+        cfg = self.config
+        terrain = self.scenario.terrain_model()
+        obs = _world.observe(state.world_key, state.m, state.true,
+                             jnp.float32(cfg.obs_sigma_km), terrain)
+        if self._may_replan(state) and state.step % cfg.predict_every == 0:
+            # The check reads the picture up to the plan's arrival (or the look-ahead)
+            # until the next refresh; a slice of margin each side.
+            need = (state.path.length - state.s_on) / self.scenario.uah.speed_kmh
+            if cfg.lookahead_h is not None:
+                need = min(need, cfg.lookahead_h + (cfg.predict_every - 1) * cfg.control_h)
+            k_fc = jax.random.split(key)[1]
+            with tm("forecast"):
+                view = self.picture.observe(jax.random.fold_in(k_fc, state.step), state.t,
+                                            obs, cfg.obs_sigma_km, live_h=need + 2 * cfg.dt_h)
+            state = state._replace(view=view)
+        return state, obs
+
+    def check(self, state: FlightState, tm: _Timers):
+        """The warning check on the rest of the plan: ``(hits [K + Z] bool, margin
+        [K + Z] km)`` (``docs/model.md`` §7)."""
+        cfg, path = self.config, state.path
+        n_check = 8 * (cfg.n_waypoints + 1) + 1
+        with tm("check"):
+            s = state.s_on + (path.length - state.s_on) * np.linspace(0.0, 1.0, n_check)
+            q = path.at(s)
+            tq = state.t + (s - state.s_on) / self.scenario.uah.speed_kmh
+            valid = (np.ones(n_check, bool) if cfg.lookahead_h is None
+                     else tq <= state.t + cfg.lookahead_h)
+            m_new = self.picture.margins(state.view, q, tq)
+            conflict = (m_new <= 0.0) & valid[None, :]
+            if cfg.warn == "new" and np.any(conflict):
+                conflict &= m_new < self.picture.margins(state.plan_view, q, tq) - cfg.warn_tol_km
+            hits = np.any(conflict, axis=1)
+            marg = np.min(np.where(valid[None, :], m_new, np.inf), axis=1)
+        return hits, np.asarray(marg)
+
+    # -- the loop's two calls ---------------------------------------------------------
+    def init(self, key, world_key) -> tuple[FlightState, FlightInfo]:
+        """The first observation (the scenario's threats at ``t = 0``) and the pre-plan."""
+        tm = _Timers(self.clock)
+        true = initial_states(self.scenario)
+        k_fc = jax.random.split(key)[1]
+        with tm("forecast"):
+            view = self.picture.observe(jax.random.fold_in(k_fc, 0), 0.0, true, 0.0)
+        start = np.asarray(self.scenario.start, np.float64)
+        rec, path, view = self.plan(key, view, 0, start, 0.0, tm)
+        state = FlightState(world_key, 0, 0.0, 0, true, path, 0.0, view, view, 1, False)
+        return state, FlightInfo(0.0, start, _xy(true), _xy(true), rec, tm.s)
+
+    def step(self, key, state: FlightState) -> tuple[FlightState, FlightInfo]:
+        """One control step: fly, observe, check, replan on a warning."""
+        tm = _Timers(self.clock)
+        state, info = self.fly_step(state, tm)
+        if state.done:
+            return state, info
+        state, obs = self.observe(key, state, tm)
+        info = info._replace(observed_xy=_xy(obs))
+        if self._may_replan(state):
+            hits, marg = self.check(state, tm)
+            pos = info.position
+            if np.any(hits) and self.scenario.target[0] - pos[0] > 2.0 * self._step_km:
+                rec, path, view = self.plan(key, state.view, state.n_plans, pos, state.t, tm,
+                                            warning=pos, old_margin=marg, old_path=state.path)
+                state = state._replace(path=path, s_on=0.0, view=view, plan_view=view,
+                                       n_plans=state.n_plans + 1)
+                info = info._replace(plan=rec)
+        return state, info._replace(timings=tm.s)
+
+    # -- helpers ----------------------------------------------------------------------
+    @property
+    def _step_km(self) -> float:
+        return self.scenario.uah.speed_kmh * self.config.control_h
+
+    def _may_replan(self, state: FlightState) -> bool:
+        cfg = self.config
+        return cfg.replanning and (cfg.max_replans is None
+                                   or state.n_plans - 1 < cfg.max_replans)
+
+    def options(self) -> dict:
+        """The record's ``Mission.options`` (JSON-able)."""
+        c, p = self.config, self.planner
+        return dict(strategy=c.strategy, n_waypoints=c.n_waypoints,
+                    segment_samples=c.segment_samples, control_slices=c.control_slices,
+                    predict_every=c.predict_every, obs_sigma_km=c.obs_sigma_km,
+                    lookahead_h=c.lookahead_h, warn=c.warn, warn_tol_km=c.warn_tol_km,
+                    max_steps=c.max_steps, max_replans=c.max_replans,
+                    forecast_options=c.forecast_options, horizon_h=c.horizon_h,
+                    planner=getattr(p, "algo", getattr(p, "__name__", "custom")),
+                    planner_options=getattr(p, "options", {}))
+
+
+def flight(scenario: Scenario, *, strategy: str = "replan", planner: Callable | None = None,
+           n_waypoints: int = 16, segment_samples: int = 4, control_slices: int = 1,
+           predict_every: int = 1, obs_sigma_km: float = 0.5,
+           lookahead_h: float | None = None, warn: str = "new",
+           warn_tol_km: float | None = None, max_steps: int | None = None,
+           max_replans: int | None = None, forecast_options: dict | None = None) -> Flight:
+    """The :class:`Flight` of one mission (arguments as :func:`fly`), validated."""
+    check_choice("strategy", strategy, STRATEGIES)
+    if not isinstance(scenario, Scenario):
+        raise TypeError(f"`scenario` (={scenario!r}) must be a Scenario")
+    control_slices = check_int("control_slices", control_slices, 1)
+    predict_every = check_int("predict_every", predict_every, 1)
+    n_waypoints = check_int("n_waypoints", n_waypoints, 1)
+    obs_sigma_km = check_float("obs_sigma_km", obs_sigma_km, 0.0)
+    if lookahead_h is not None:
+        lookahead_h = check_float("lookahead_h", lookahead_h, 0.0, lo_open=True)
+    check_choice("warn", warn, WARNINGS)
+    tol = check_float("warn_tol_km", scenario.cell_km if warn_tol_km is None else warn_tol_km,
+                      0.0)
+    max_replans = check_optional_int("max_replans", max_replans, 0)
+    if not scenario.threats:
+        raise ValueError("`scenario` has no threats (nothing to fly against)")
+    fopts = default_forecast_options() if forecast_options is None else dict(forecast_options)
+    predictive = strategy in ("predict", "replan")
+    picture = threat_picture(scenario, "forecast" if predictive else "static",
+                             forecast_options=fopts)
+    dt = picture.dt_h
+    if max_steps is None:
+        straight_h = picture.horizon_h / 1.5
+        max_steps = int(math.ceil(4 * straight_h / (control_slices * dt)))
+    max_steps = check_int("max_steps", max_steps, 1)
+    config = FlightConfig(strategy, n_waypoints, segment_samples, control_slices,
+                          predict_every, obs_sigma_km, lookahead_h, warn, tol, max_steps,
+                          max_replans, fopts, picture.horizon_h, dt)
+    wparams = _world.world_params(scenario, dt_h=dt, t_total=picture.horizon_h,
+                                  speed_model=picture.speed_model)
+    planner = planner if planner is not None else recommended_planner()
+    return Flight(scenario, config, picture, planner, wparams)
 
 
 def fly(key, scenario: Scenario, *, strategy: str = "replan", world_key=None,
@@ -238,15 +540,14 @@ def fly(key, scenario: Scenario, *, strategy: str = "replan", world_key=None,
         n_waypoints: n of every plan (fixed: the pre-plan and replans share one program).
         segment_samples: cost samples inside each segment.
         control_slices: forecast slices per control step (1: 2 simulated minutes).
-        predict_every: refresh the forecast (or the static field) every this many control
-            steps (>= 1).
+        predict_every: refresh the picture every this many control steps (>= 1).
         obs_sigma_km: position noise of the observations, km (>= 0); the refreshed
             forecasts start their particles with the same noise.
         lookahead_h: warning look-ahead, h; ``None``: the whole rest of the plan.
         warn: the collision-warning criterion (:data:`WARNINGS`, ``docs/model.md`` §7):
             ``"new"`` (default) warns when a checked point of the rest of the plan is
-            within R_max of the newest field *and* at least ``warn_tol_km`` closer than
-            it was in the field the plan was made against (a new or deeper conflict);
+            within R_max of the newest picture *and* at least ``warn_tol_km`` closer than
+            it was in the picture the plan was made against (a new or deeper conflict);
             ``"any"`` warns whenever a checked point is within R_max (then a plan that
             could not clear a zone warns, and replans, at every check).
         warn_tol_km: the "closer by" of ``warn="new"``, km (>= 0); default one terrain
@@ -260,7 +561,8 @@ def fly(key, scenario: Scenario, *, strategy: str = "replan", world_key=None,
     Returns:
         The :class:`~uah_jax.mission.Mission`. A ``KeyboardInterrupt`` during the flight
         ends it early with ``status="interrupted"`` and the record of what was flown
-        (one that lands while the record is being finished marks it interrupted too).
+        (one that arrives while the record is being finished is held until it is done,
+        and marks it interrupted too).
 
     Raises:
         ValueError: an unknown strategy or a bad option.
@@ -269,271 +571,68 @@ def fly(key, scenario: Scenario, *, strategy: str = "replan", world_key=None,
         >>> m = uah_jax.fly(jax.random.key(0), uah_jax.scenarios.map1())
         >>> print(m.table())
     """
-    if strategy not in STRATEGIES:
-        raise ValueError(f"`strategy` (={strategy!r}) must be one of {STRATEGIES}")
-    if not isinstance(scenario, Scenario):
-        raise TypeError(f"`scenario` (={scenario!r}) must be a Scenario")
-    control_slices = _check_int("control_slices", control_slices, 1)
-    predict_every = _check_int("predict_every", predict_every, 1)
-    n_waypoints = _check_int("n_waypoints", n_waypoints, 1)
-    if not (math.isfinite(obs_sigma_km) and obs_sigma_km >= 0):
-        raise ValueError(f"`obs_sigma_km` (={obs_sigma_km!r}) must be a finite number >= 0")
-    if lookahead_h is not None and not (math.isfinite(lookahead_h) and lookahead_h > 0):
-        raise ValueError(f"`lookahead_h` (={lookahead_h!r}) must be None or > 0")
-    if warn not in WARNINGS:
-        raise ValueError(f"`warn` (={warn!r}) must be one of {WARNINGS}")
-    tol = scenario.cell_km if warn_tol_km is None else warn_tol_km
-    if isinstance(tol, bool) or not (isinstance(tol, (int, float)) and math.isfinite(tol)
-                                     and tol >= 0):
-        raise ValueError(f"`warn_tol_km` (={warn_tol_km!r}) must be None or a number >= 0")
-    if not scenario.threats:
-        raise ValueError("`scenario` has no threats (nothing to fly against)")
-    fopts = default_forecast_options() if forecast_options is None else dict(forecast_options)
-    for bad in ("horizon_h", "t0", "states"):
-        if bad in fopts:
-            raise ValueError(f"`forecast_options` must not set {bad!r} (the driver does)")
-    cfg, _ = _forecast._split_options(fopts)
-    planner = planner if planner is not None else recommended_planner()
+    fl = flight(scenario, strategy=strategy, planner=planner, n_waypoints=n_waypoints,
+                segment_samples=segment_samples, control_slices=control_slices,
+                predict_every=predict_every, obs_sigma_km=obs_sigma_km,
+                lookahead_h=lookahead_h, warn=warn, warn_tol_km=warn_tol_km,
+                max_steps=max_steps, max_replans=max_replans,
+                forecast_options=forecast_options)
     world_key = jax.random.fold_in(key, 0x5EED) if world_key is None else world_key
-    k_plan, k_fc = jax.random.split(key)
-
-    dt = cfg.dt_h
-    cdt = control_slices * dt
-    v = scenario.uah.speed_kmh
-    horizon = _forecast.default_horizon(scenario)
-    straight_h = horizon / 1.5
-    if max_steps is None:
-        max_steps = int(math.ceil(4 * straight_h / cdt))
-    max_steps = _check_int("max_steps", max_steps, 1)
-    terrain = scenario.terrain_model()
-    slots = threat_slots(scenario)
-    # The no-fly zones (§10.5): one PolygonField stacked after the threats of every field.
-    zone_f = polygon_field(scenario) if scenario.zones else None
-    with_zones = (lambda f: f) if zone_f is None else (lambda f: stack_fields(f, zone_f))
-    radius = np.concatenate([np.asarray(slots.radius, np.float64),
-                             [scenario.zone_margin_km(z) for z in scenario.zones]])
-    n_slots = len(radius)
-    wparams = _world.world_params(scenario, dt_h=dt, t_total=horizon,
-                                  speed_model=cfg.speed_model)
-    predictive = strategy in ("predict", "replan")
-    replanning = strategy in ("replan", "static-replan")
-    target = np.asarray(scenario.target, np.float64)
-    min_dx = 2.0 * v * cdt  # no replanning within two control steps of T's plane
-    options = dict(strategy=strategy, n_waypoints=n_waypoints, segment_samples=segment_samples,
-                   control_slices=control_slices, predict_every=predict_every,
-                   obs_sigma_km=obs_sigma_km, lookahead_h=lookahead_h, warn=warn,
-                   warn_tol_km=float(tol), max_steps=max_steps,
-                   max_replans=max_replans, forecast_options=fopts, horizon_h=horizon,
-                   planner=getattr(planner, "algo", getattr(planner, "__name__", "custom")),
-                   planner_options=getattr(planner, "options", {}))
-    mission = Mission(scenario=scenario.to_dict(), strategy=strategy, options=options,
-                      status="interrupted", radius=radius,
-                      kinds=[THREAT_KINDS[int(c)] for c in slots.kind]
-                      + ["zone"] * len(scenario.zones))
-    # Timers of the run, without JAX's compilation (counted apart in "compile").
-    tm = dict(forecast=0.0, table=0.0, solve=0.0, check=0.0, world=0.0, assess=0.0,
-              compile=0.0)
-    clock = CompileClock()
-
-    @contextlib.contextmanager
-    def timer(name):
-        with clock.section() as sec:
-            yield sec
-        tm[name] += sec.run_s
-        tm["compile"] += sec.compile_s
-
     t_start = time.perf_counter()
-
-    true = initial_states(scenario)
-    obs = true
-    threat_t, threat_xy, observed_xy = [0.0], [_xy(true)], [_xy(obs)]
-    track_t, track = [0.0], [np.asarray(scenario.start, np.float64)]
-    # state: the newest observation's forecast zones (or static field); "plan": the one
-    # the current plan was made against (the baseline of warn="new").
-    state = dict(field=None, fc=None, xy=None, plan=None, partial=None)
-
-    def refresh(t, states, noise, idx, live_h=None):
-        with timer("forecast"):
-            if predictive:
-                # Zones only (cheap): the warning check needs no distance table; the
-                # table is added when a plan is made (`field_now`). A check-only refresh
-                # computes the slices up to just past the plan's arrival (`live_h`); the
-                # same key gives the same zones on them as the full forecast a replan
-                # then makes (`full_now`).
-                fc = _forecast.forecast_zones(jax.random.fold_in(k_fc, idx), scenario,
-                                              t0=t, horizon_h=horizon, states=states,
-                                              obs_sigma_km=noise, live_h=live_h, **fopts)
-                jax.block_until_ready(fc.zone_crop)
-                state["fc"], state["field"] = fc, None
-                state["partial"] = None if live_h is None else (t, states, noise, idx)
-            else:
-                state["xy"] = _xy(states).astype(np.float32)
-                state["fc"] = None
-                state["field"] = jax.block_until_ready(
-                    with_zones(_static(state["xy"], terrain, slots)))
-
-    def full_now():
-        """The newest forecast over the whole horizon (a replan needs it all)."""
-        if state.get("partial") is not None:
-            refresh(*state["partial"])
-
-    def field_now():
-        full_now()
-        if state["field"] is None:
-            with timer("table"):
-                fc = _forecast.add_table(state["fc"], scenario,
-                                         distance_rows=cfg.distance_rows,
-                                         field_dtype=cfg.field_dtype, check=cfg.check)
-                state["fc"] = fc
-                state["field"] = jax.block_until_ready(with_zones(fc.field()))
-        return state["field"]
-
-    def margins(which, q, tq):
-        x, y = jnp.asarray(q[:, 0], jnp.float32), jnp.asarray(q[:, 1], jnp.float32)
-        tq = jnp.asarray(tq, jnp.float32)
-        fc, field = which
-        if fc is not None:  # zones only, so a forecast with or without its table is one program
-            m = _forecast_margins(fc._replace(table=None, exact=None), zone_f, x, y, tq)
-        else:
-            m = _field_margins(field, x, y, tq)
-        return np.asarray(jax.device_get(m), np.float64)
-
-    def make_plan(index, start, t, warning, old_margin=None, old_path=None):
-        problem = make_problem(scenario, field=field_now(), n_waypoints=n_waypoints,
-                               segment_samples=segment_samples, t0=t, start=start)
-        with timer("solve") as sec:
-            out = planner(jax.random.fold_in(k_plan, index), problem)
-            E = np.asarray(jax.block_until_ready(out.E))
-        solve_s = sec.run_s  # the optimisation time, without compilation
-        t1 = time.perf_counter()
-        a = jax.device_get(_assess(problem, jnp.asarray(E)))
-        kept, old_cost, old_intr = False, float("nan"), np.zeros(n_slots, np.int32)
-        if old_path is not None:
-            # The rest of the previous plan on the new planes: keep it if the new plan
-            # is not better (J against the newest field), so a replan never makes the
-            # plan worse than flying on.
-            xs = np.asarray(problem.xs, np.float64)
-            e_old = np.concatenate([np.interp(xs, old_path.pts[:, 0], old_path.pts[:, 1]),
-                                    np.interp(xs, old_path.pts[:, 0], old_path.pts[:, 2])])
-            e_old = np.clip(e_old, np.asarray(problem.lower), np.asarray(problem.upper))
-            a_old = jax.device_get(_assess(problem, jnp.asarray(e_old, jnp.float32)))
-            old_cost, old_intr = float(a_old.cost), np.asarray(a_old.intrusions)
-            if not float(a.cost) <= old_cost:
-                kept, E, a = True, e_old.astype(np.float32), a_old
-        wps = np.asarray(decode(problem, jnp.asarray(E)), np.float64)
-        tm["assess"] += time.perf_counter() - t1
-        if state["fc"] is not None:
-            zt, zd = np.asarray(state["fc"].times, np.float64), _zone_discs(state["fc"])
-        else:
-            xy = np.asarray(state["xy"], np.float64)
-            zt = np.asarray([t])
-            zd = np.concatenate([xy, np.zeros((xy.shape[0], 1))], axis=-1)[:, None, :]
-        terms = {nm: float(getattr(a.terms, nm)) for nm in ("f1", "f2", "f3", "g1", "g2", "g3")}
-        rec = PlanRecord(index=index, t0_h=float(t), start=np.asarray(start, np.float64),
-                         E=E, waypoints=wps, terms=terms, cost=float(a.cost),
-                         feasible=bool(a.feasible), clear=bool(a.clear),
-                         success=bool(a.success), closest_km=np.asarray(a.closest),
-                         intrusions=np.asarray(a.intrusions), iterations=int(out.converged_at),
-                         n_evals=int(out.n_evals), solve_s=solve_s,
-                         history=np.asarray(out.history, np.float64),
-                         warning_point=None if warning is None else np.asarray(warning),
-                         old_margin_km=np.full(n_slots, np.nan)
-                         if old_margin is None else old_margin,
-                         old_cost=old_cost, old_intrusions=old_intr, kept_previous=kept,
-                         field_kind="forecast" if predictive else "static",
-                         zone_times=zt, zone_disc=zd)
-        mission.plans.append(rec)
-        state["plan"] = (state["fc"], state["field"])
-        return _path(wps)
-
-    n_check = 8 * (n_waypoints + 1) + 1
-    status = "step-limit"
-    clock.__enter__()
-    try:
-        refresh(0.0, obs, 0.0, 0)
-        path = make_plan(0, np.asarray(scenario.start, np.float64), 0.0, None)
-        s_on, t, m = 0.0, 0.0, 0
-        for step in range(1, max_steps + 1):
-            remaining = path.length - s_on
-            adv = v * cdt
-            arrive = adv >= remaining
-            prev = true
-            with timer("world"):
-                for _ in range(control_slices):
-                    true = _world.world_step(world_key, m, true, wparams, terrain,
-                                             jnp.asarray(m, jnp.float32) * wparams.dt[0])
-                    m += 1
-            if arrive:
-                frac = remaining / adv if adv > 0 else 1.0
-                t_arr = t + remaining / v
-                track_t.append(t_arr)
-                track.append(path.at(path.length))
-                threat_t.append(t_arr)
-                threat_xy.append((1 - frac) * _xy(prev) + frac * _xy(true))
-                observed_xy.append(threat_xy[-1])
-                status = "complete"
-                if progress is not None:
-                    progress(step, t_arr, mission.n_replans)
-                break
-            s_on += adv
-            t = t + cdt
-            pos = path.at(s_on)
-            track_t.append(t)
-            track.append(pos)
-            obs = _world.observe(world_key, m, true, jnp.float32(obs_sigma_km), terrain)
-            threat_t.append(t)
-            threat_xy.append(_xy(true))
-            observed_xy.append(_xy(obs))
-            if replanning and (max_replans is None or mission.n_replans < max_replans):
-                if step % predict_every == 0:
-                    # The check reads the forecast up to the plan's arrival (or the
-                    # look-ahead) until the next refresh; a slice of margin each side.
-                    need = (path.length - s_on) / v
-                    if lookahead_h is not None:
-                        need = min(need, lookahead_h + (predict_every - 1) * cdt)
-                    refresh(t, obs, obs_sigma_km, step, live_h=need + 2 * dt)
-                with timer("check"):
-                    s = s_on + (path.length - s_on) * np.linspace(0.0, 1.0, n_check)
-                    q = path.at(s)
-                    tq = t + (s - s_on) / v
-                    valid = (np.ones(n_check, bool) if lookahead_h is None
-                             else tq <= t + lookahead_h)
-                    m_new = margins((state["fc"], state["field"]), q, tq)
-                    conflict = (m_new <= 0.0) & valid[None, :]
-                    if warn == "new" and np.any(conflict):
-                        conflict &= m_new < margins(state["plan"], q, tq) - tol
-                    hits = np.any(conflict, axis=1)
-                    marg = np.min(np.where(valid[None, :], m_new, np.inf), axis=1)
-                if np.any(hits) and target[0] - pos[0] > min_dx:
-                    path = make_plan(len(mission.plans), pos, t, pos, np.asarray(marg), path)
-                    s_on = 0.0
-            if progress is not None:
-                progress(step, t, mission.n_replans)
-    except KeyboardInterrupt:
-        status = "interrupted"
-    finally:
-        clock.__exit__(None, None, None)
-    mission.status = status
-    mission.track_t = np.asarray(track_t, np.float64)
-    mission.track_xyz = np.asarray(track, np.float64).reshape((-1, 3))
-    n = min(len(threat_t), len(track_t))
-    mission.threat_t = np.asarray(threat_t[:n], np.float64)
-    mission.threat_xy = np.swapaxes(np.asarray(threat_xy[:n], np.float64), 0, 1)
-    mission.observed_xy = np.swapaxes(np.asarray(observed_xy[:n], np.float64), 0, 1)
-    mission.track_t, mission.track_xyz = mission.track_t[:n], mission.track_xyz[:n]
-    # a Ctrl-C that lands after the loop (the flight may be over by then) must not lose
-    # the record: finish it anyway and mark it interrupted, as one inside the loop would
-    for _attempt in range(3):
+    infos, status = [], "step-limit"
+    with fl.clock:
         try:
-            mission.exposure = exposure_of(mission)
-            break
+            state, info = fl.init(key, world_key)
+            infos.append(info)
+            while state.step < fl.config.max_steps and not state.done:
+                state, info = fl.step(key, state)
+                infos.append(info)
+                if progress is not None:
+                    progress(state.step, info.t, state.n_plans - 1)
+            status = "complete" if state.done else "step-limit"
         except KeyboardInterrupt:
-            mission.status = "interrupted"
-    else:  # a fourth Ctrl-C: the user insists
+            status = "interrupted"
+    with _interrupts_held() as held:
+        mission = _record(fl, infos, status)
         mission.exposure = exposure_of(mission)
-    tm["total"] = time.perf_counter() - t_start
-    mission.timings = tm
+    if held:
+        mission.status = "interrupted"
+    mission.timings["total"] = time.perf_counter() - t_start
     return mission
+
+
+def _record(fl: Flight, infos: list[FlightInfo], status: str) -> Mission:
+    """The :class:`~uah_jax.mission.Mission` of the steps flown (exposure not yet set)."""
+    mission = Mission(scenario=fl.scenario.to_dict(), strategy=fl.config.strategy,
+                      options=fl.options(), status=status, radius=fl.picture.radius,
+                      kinds=list(fl.picture.kinds))
+    mission.plans = [i.plan for i in infos if i.plan is not None]
+    mission.track_t = np.asarray([i.t for i in infos], np.float64)
+    mission.track_xyz = np.asarray([i.position for i in infos], np.float64).reshape((-1, 3))
+    mission.threat_t = mission.track_t.copy()
+    k = len(fl.picture.slots.radius)
+    xy = [np.asarray(i.threat_xy, np.float64).reshape((k, 2)) for i in infos]
+    ob = [np.asarray(i.observed_xy, np.float64).reshape((k, 2)) for i in infos]
+    mission.threat_xy = np.stack(xy, axis=1) if xy else np.zeros((k, 0, 2))
+    mission.observed_xy = np.stack(ob, axis=1) if ob else np.zeros((k, 0, 2))
+    mission.timings = {name: float(sum(i.timings[name] for i in infos)) for name in TIMERS}
+    return mission
+
+
+@contextlib.contextmanager
+def _interrupts_held():
+    """Holds a Ctrl-C (SIGINT) that arrives inside the block until the block ends; the
+    yielded list is non-empty afterwards if one arrived. Finishing a record must not lose
+    what was flown. Outside the main thread (no signal handlers there) it holds nothing."""
+    held: list = []
+    if threading.current_thread() is not threading.main_thread():
+        yield held
+        return
+    previous = signal.signal(signal.SIGINT, lambda *_: held.append(1))
+    try:
+        yield held
+    finally:
+        signal.signal(signal.SIGINT, previous)
 
 
 def _xy(states: ThreatState) -> np.ndarray:

@@ -20,9 +20,9 @@ import numpy as np
 
 from uah_jax.mission import world as _world
 from uah_jax.mission._exposure import exposure
-from uah_jax.mission.driver import STRATEGIES, _path, fly
+from uah_jax.mission.driver import STRATEGIES, fly, polyline
 from uah_jax.scenario import Scenario
-from uah_jax.threats import _forecast
+from uah_jax.threats.forecast.inputs import default_horizon
 from uah_jax.threats.motion import initial_states
 from uah_jax.threats.polygons import polygon_field
 from uah_jax.threats.slots import threat_slots
@@ -63,13 +63,13 @@ def evaluate_plans(world_keys, scenario: Scenario, plans, *, control_slices: int
     """
     v = scenario.uah.speed_kmh
     cdt = control_slices * dt_h
-    horizon = _forecast.default_horizon(scenario)
+    horizon = default_horizon(scenario)
     params = _world.world_params(scenario, dt_h=dt_h, t_total=horizon, speed_model=speed_model)
     init = initial_states(scenario)
     terrain = scenario.terrain_model()
     slots = threat_slots(scenario)
     zones = polygon_field(scenario) if scenario.zones else None
-    paths = [_path(wps) for wps in plans]
+    paths = [polyline(wps) for wps in plans]
     steps = [int(math.ceil(p.length / v / cdt - 1e-9)) for p in paths]
     # One realisation of the worlds for all plans, at least as long as the forecast
     # horizon: step m of a world depends on m only, so a longer track starts with the
