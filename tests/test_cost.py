@@ -220,7 +220,7 @@ def test_decode(presets):
 
 def test_make_problem_errors(presets):
     s = presets["map1"]
-    with pytest.raises(ValueError, match=r"`n_waypoints` \(=0\) must be an integer >= 1"):
+    with pytest.raises(ValueError, match=r"`n_waypoints` \(=0\) must be >= 1"):
         uah_jax.make_problem(s, n_waypoints=0)
     with pytest.raises(ValueError, match=r"`segment_samples` \(=-1\)"):
         uah_jax.make_problem(s, segment_samples=-1)

@@ -61,12 +61,12 @@ MUTATIONS: tuple[Mutation, ...] = (
       "phi_max = jnp.minimum(problem.turn_coef * h_len[1:], problem.max_turn_rad)", _COST,
       "eq. 32: phi_max from the outgoing segment"),
     M("pitch-no-abs", "uah_jax/cost/terms.py",
-      "step(jnp.abs(dz) * 1e-3 - lim, lim)", "step(dz * 1e-3 - lim, lim)", _COST,
+      "return yaw, jnp.abs(dz) * 1e-3 - lim, lim", "return yaw, dz * 1e-3 - lim, lim", _COST,
       "eq. 34: |alpha| without the absolute value (descents never violate)"),
     M("f1-drops-last-segment", "uah_jax/cost/terms.py",
       "f1 = jnp.sum(q.seg)", "f1 = jnp.sum(q.seg[:-1])", _COST,
       "eq. 21: sum over k = 1..n segments (drops the last)"),
-    M("E-y-z-swapped", "uah_jax/cost/terms.py",
+    M("E-y-z-swapped", "uah_jax/cost/problem.py",
       "wy = jnp.concatenate([s[1:2], E[:n], g[1:2]])\n"
       "    wz = jnp.concatenate([s[2:3], E[n:], g[2:3]])",
       "wy = jnp.concatenate([s[1:2], E[n:], g[1:2]])\n"
@@ -101,17 +101,17 @@ MUTATIONS: tuple[Mutation, ...] = (
       "pi_v = jnp.where(v >= params.mean_speed, params.tau2, params.tau1)", _MOTION,
       "eqs. 6-8: tau1 / tau2 swapped"),
     # --- forecast, diffusion, distances ---------------------------------------------
-    M("forecast-t-frozen", "uah_jax/threats/_forecast.py",
+    M("forecast-t-frozen", "uah_jax/threats/forecast/stages.py",
       "t = t0 + s.astype(jnp.float32) * params.dt[0]",
       "t = t0 + 0.0 * s.astype(jnp.float32) * params.dt[0]",
       ("tests/test_forecast_tracks.py",),
       "eq. 16: every simulated step sees t = t0"),
-    M("kernel-manhattan", "uah_jax/threats/_forecast.py",
-      "l = jnp.hypot(i[:, None], i[None, :]) * cell_km  # [k, k]",
-      "l = (jnp.abs(i[:, None]) + jnp.abs(i[None, :])) * cell_km  # [k, k]",
+    M("kernel-manhattan", "uah_jax/threats/diffusion.py",
+      "return xp.hypot(i[:, None], i[None, :]) * cell_km",
+      "return (xp.abs(i[:, None]) + xp.abs(i[None, :])) * cell_km",
       ("tests/test_forecast_kernels.py", "tests/test_forecast_params.py"),
       "eq. 18: diagonal step length |i| + |j| instead of sqrt(i^2 + j^2)"),
-    M("kernel-normalised-by-max", "uah_jax/threats/_forecast.py",
+    M("kernel-normalised-by-max", "uah_jax/threats/diffusion.py",
       "g = g / jnp.sum(g, axis=(-2, -1), keepdims=True)",
       "g = g / jnp.max(g, axis=(-2, -1), keepdims=True)",
       ("tests/test_forecast_kernels.py", "tests/test_forecast_params.py"),
@@ -161,11 +161,11 @@ MUTATIONS: tuple[Mutation, ...] = (
       "np.sin(np.pi * np.arange(0, H)[:, None] * s[None, :])", ("tests/test_plan.py",),
       "sine encoding: harmonics h = 0..H-1 (h = 0 is a dead coefficient)"),
     # --- replanning driver ----------------------------------------------------------
-    M("warning-at-half-radius", "uah_jax/mission/driver.py",
-      "hits = jnp.any((d2 <= r2) & field.active[:, None] & valid[None, :], axis=1)",
-      "hits = jnp.any((d2 <= 0.25 * r2) & field.active[:, None] & valid[None, :], axis=1)",
+    M("warning-inside-the-zone-only", "uah_jax/mission/driver.py",
+      "conflict = (m_new <= 0.0) & valid[None, :]",
+      "conflict = (m_new <= -1.0) & valid[None, :]",
       ("tests/test_mission.py",),
-      "warning check: the rest of the plan warns only within R_max / 2"),
+      "warning check: the rest of the plan warns only 1 km inside R_max"),
 )
 
 

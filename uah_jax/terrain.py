@@ -23,7 +23,7 @@ from typing import NamedTuple
 import jax.numpy as jnp
 import numpy as np
 
-__all__ = ["Terrain", "generate", "load_heights", "TERRAIN_STYLES"]
+__all__ = ["Terrain", "height_by_columns", "generate", "load_heights", "TERRAIN_STYLES"]
 
 
 class Terrain(NamedTuple):
@@ -111,6 +111,33 @@ def bilinear(grid, u, v):
     top = g00 + fu * (g01 - g00)
     bot = g10 + fu * (g11 - g10)
     return top + fv * (bot - top)
+
+
+def height_by_columns(terrain: Terrain, x, y):
+    """Bilinear height (m) at points ``x, y [P]`` (km) whose x is fixed across the calls
+    that matter (the cost's planes fix it: :func:`uah_jax.cost.sample_path`).
+
+    With x fixed, each point's column pair and x-fraction are constants: the heights are
+    first interpolated in x along those columns (``[P, H]``, unbatched under ``vmap``,
+    so computed once per call), then each point reads two values of its own column and
+    interpolates in y: two scalar gathers per point instead of four. Equal to
+    :meth:`Terrain.height` up to float rounding; the cost and the planners' terrain rule
+    both read it, so they agree to the last bit.
+    """
+    h = terrain.heights
+    rows, cols = h.shape
+    u = jnp.clip((x - terrain.x_min) / terrain.cell_km, 0.0, cols - 1.0)
+    j0 = jnp.clip(jnp.floor(u).astype(jnp.int32), 0, cols - 2)
+    fu = u - j0
+    ht = h.T
+    col = (ht[j0] + fu[:, None] * (ht[j0 + 1] - ht[j0])).reshape(-1)  # [P * H]
+    v = jnp.clip((y - terrain.y_min) / terrain.cell_km, 0.0, rows - 1.0)
+    i0 = jnp.clip(jnp.floor(v).astype(jnp.int32), 0, rows - 2)
+    fv = v - i0
+    idx = jnp.arange(x.shape[0], dtype=jnp.int32) * rows + i0
+    lo = col.at[idx].get(mode="promise_in_bounds")
+    hi = col.at[idx + 1].get(mode="promise_in_bounds")
+    return lo + fv * (hi - lo)
 
 
 # ---------------------------------------------------------------------------------------

@@ -1,6 +1,15 @@
 """Path encoding and the path cost (paper sec. 3.3, eqs. 19–37)."""
 
-from uah_jax.cost.problem import G_ACCEL, Problem, decode, make_problem, point_x, straight_line
+from uah_jax.cost.problem import (
+    G_ACCEL,
+    PathSamples,
+    Problem,
+    decode,
+    make_problem,
+    point_x,
+    sample_path,
+    straight_line,
+)
 from uah_jax.cost.terms import (
     CostTerms,
     cost_terms,
@@ -10,10 +19,13 @@ from uah_jax.cost.terms import (
     smooth_cost_terms,
     smooth_path_cost,
     smooth_path_objective,
+    total_cost,
+    yaw_pitch_margins,
 )
 
 __all__ = [
     "G_ACCEL", "Problem", "decode", "make_problem", "CostTerms", "cost_terms", "path_cost",
     "path_points", "point_x", "smooth_cost_terms", "smooth_path_cost", "path_objective",
-    "smooth_path_objective", "straight_line",
+    "smooth_path_objective", "straight_line", "PathSamples", "sample_path", "total_cost",
+    "yaw_pitch_margins",
 ]

@@ -8,18 +8,21 @@ static, shape-setting options (``n_waypoints``, ``segment_samples``, ``kappa2``)
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
-from typing import Any
+from typing import Any, NamedTuple
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
+from uah_jax._checks import check_int
 from uah_jax.scenario import CostParams, Scenario, UAHParams
 from uah_jax.terrain import Terrain
 from uah_jax.threats.polygons import scenario_field
 
-__all__ = ["Problem", "make_problem", "decode", "straight_line", "point_x", "G_ACCEL"]
+__all__ = ["Problem", "make_problem", "decode", "PathSamples", "sample_path", "straight_line",
+           "point_x", "G_ACCEL"]
 
 #: Gravitational acceleration, m/s² (eq. 32).
 G_ACCEL = 9.81
@@ -112,8 +115,6 @@ def point_x(problem: Problem):
     """``[P]`` x (km) of the cost's evaluation points (fixed by the problem: the planes
     and fixed fractions of the segments between them; see
     :func:`~uah_jax.cost.path_points`)."""
-    from uah_jax.cost.terms import _interp_matrices
-
     interp = _interp_matrices(problem.n_waypoints, problem.segment_samples)[0]
     wx = jnp.concatenate([problem.start[:1], problem.xs, problem.target[:1]])
     return wx @ jnp.asarray(interp, wx.dtype)
@@ -137,9 +138,10 @@ def make_problem(scenario: Scenario, field=None, n_waypoints: int = 20, *,
         start: ``(x, y, z)`` to plan from instead of the scenario's S (replanning). Its x
             defines the first plane spacing, so it must differ from T's x.
         columns: pre-interpolate a gridded field (a forecast's) at the evaluation
-            points' fixed x (``Problem.columns``: about half the cost of an exact
-            forecast field, up to :data:`~uah_jax.threats.grid_field.COLUMNS_MAX_BYTES`
-            of memory); ``False`` reads the field's table directly.
+            points' fixed x (``Problem.columns``: the cost then reads two table rows per
+            point instead of four corners; up to
+            :data:`~uah_jax.threats.grid_field.COLUMNS_MAX_BYTES` of memory); ``False``
+            reads the field's table directly.
         **cost_options: overrides of any :class:`~uah_jax.scenario.CostParams` or
             :class:`~uah_jax.scenario.UAHParams` field (e.g. ``w2=2.0``,
             ``max_turn_deg=None``, ``h_safe=50``), validated like the scenario.
@@ -148,12 +150,8 @@ def make_problem(scenario: Scenario, field=None, n_waypoints: int = 20, *,
         ValueError: for a bad ``n_waypoints``, ``segment_samples`` or ``start``, or an
             unknown or invalid cost option.
     """
-    if isinstance(n_waypoints, bool) or not isinstance(n_waypoints, (int, np.integer)) \
-            or n_waypoints < 1:
-        raise ValueError(f"`n_waypoints` (={n_waypoints!r}) must be an integer >= 1")
-    if isinstance(segment_samples, bool) or not isinstance(segment_samples, (int, np.integer)) \
-            or segment_samples < 0:
-        raise ValueError(f"`segment_samples` (={segment_samples!r}) must be an integer >= 0")
+    check_int("n_waypoints", n_waypoints, 1)
+    check_int("segment_samples", segment_samples, 0)
     unknown = sorted(set(cost_options) - _COST_NAMES - _UAH_NAMES)
     if unknown:
         raise ValueError(f"unknown cost option(s) {unknown}; known: "
@@ -219,6 +217,93 @@ def decode(problem: Problem, E) -> jnp.ndarray:
         raise ValueError(f"`E` must have shape ({2 * n},) for n_waypoints={n}, got {E.shape}")
     mid = jnp.stack([problem.xs, E[:n], E[n:]], axis=-1)
     return jnp.concatenate([problem.start[None], mid, problem.target[None]], axis=0)
+
+
+class PathSamples(NamedTuple):
+    """The evaluation points of one path (structure of arrays), as :func:`sample_path`
+    gives them: the cost's threat and collision terms are read there.
+
+    ``x`` depends only on the problem (the planes are fixed), so under ``vmap`` it and
+    everything computed from it alone (terrain columns, x-distances to threats) stay
+    unbatched and are computed once per call, not once per path.
+
+    Attributes:
+        x: ``[P]`` km (unbatched). y: ``[P]`` km. z: ``[P]`` m.
+        t: ``[P]`` arrival time, h, at the UAH's speed from ``problem.t0`` at the start.
+        w: ``[P]`` cost weights (unbatched): 1 at p_1..p_n, ``1/segment_samples``
+            inside the segments.
+        wx: ``[n+2]`` waypoint x (unbatched). wy, wz: ``[n+2]`` waypoint y (km), z (m).
+        seg: ``[n+1]`` 3-D segment lengths, km (z converted to km; eqs. 21–23).
+    """
+
+    x: jnp.ndarray
+    y: jnp.ndarray
+    z: jnp.ndarray
+    t: jnp.ndarray
+    w: jnp.ndarray
+    wx: jnp.ndarray
+    wy: jnp.ndarray
+    wz: jnp.ndarray
+    seg: jnp.ndarray
+
+
+def sample_path(problem: Problem, E) -> PathSamples:
+    """The waypoints of ``E [2n]`` (as :func:`decode`) and the points sampled along its
+    segments: p_1..p_n, then ``segment_samples`` points inside each of the n+1 segments
+    at the fractions ``s / (segment_samples + 1)`` (docs/model.md §5.2).
+
+    Raises:
+        ValueError: if ``E`` does not have shape ``[2n]``.
+    """
+    n, m = problem.n_waypoints, problem.segment_samples
+    E = jnp.asarray(E)
+    if E.shape != (2 * n,):
+        raise ValueError(f"`E` must have shape ({2 * n},) for n_waypoints={n}, got {E.shape}")
+    s, g = problem.start, problem.target
+    wx = jnp.concatenate([s[:1], problem.xs, g[:1]])
+    wy = jnp.concatenate([s[1:2], E[:n], g[1:2]])
+    wz = jnp.concatenate([s[2:3], E[n:], g[2:3]])
+    dx, dy, dz = jnp.diff(wx), jnp.diff(wy), jnp.diff(wz)
+    seg = jnp.sqrt(dx * dx + dy * dy + (dz * 1e-3) ** 2)
+    interp, cum_interp, w = _interp_matrices(n, m)
+    # Points as one small matmul [n+2] @ [n+2, P] per coordinate: a dot is materialised,
+    # so XLA does not re-derive the points inside every [K, P] element of the threat
+    # term. Arrival times likewise: the cumulative length is folded into the constant
+    # matrix (no cumsum).
+    t = problem.t0 + (seg @ cum_interp.astype(seg.dtype)) / problem.speed_kmh
+    interp = interp.astype(seg.dtype)
+    return PathSamples(wx @ interp, wy @ interp, wz @ interp, t, w.astype(seg.dtype), wx, wy,
+                       wz, seg)
+
+
+@functools.lru_cache(maxsize=64)
+def _interp_matrices(n: int, m: int):
+    """Constant interpolation matrices of the evaluation points (NumPy, cached).
+
+    Returns ``interp [n+2, P]`` (linear weights of the waypoints for each point: p_1..p_n,
+    then ``m`` points inside each of the n+1 segments at fractions ``s/(m+1)``),
+    ``cum_interp [n+1, P]`` (the same applied to cumulative segment length, so
+    ``seg @ cum_interp`` is the path length to each point), and the ``[P]`` cost weights
+    (1 at waypoints, ``1/m`` inside segments).
+    """
+    P = n + (n + 1) * m
+    mat = np.zeros((n + 2, P), np.float32)
+    mat[np.arange(1, n + 1), np.arange(n)] = 1.0
+    w = np.ones(P, np.float32)
+    col = n
+    for k in range(n + 1):
+        for s in range(1, m + 1):
+            f = s / (m + 1)
+            mat[k, col] = 1.0 - f
+            mat[k + 1, col] = f
+            w[col] = 1.0 / m
+            col += 1
+    upper = np.triu(np.ones((n + 1, n + 2), np.float32), k=1)  # cum[j] = sum_{i<j} seg[i]
+    for a in (mat, w):
+        a.setflags(write=False)
+    cum = (upper @ mat).astype(np.float32)
+    cum.setflags(write=False)
+    return mat, cum, w
 
 
 def straight_line(problem: Problem) -> jnp.ndarray:

@@ -26,24 +26,25 @@ compares squared distances, takes ``1/d`` as one ``rsqrt`` and evaluates all thr
 types as one rational ``cv (inside (1 + a / (b + c)) + (1 - inside) / d)`` with per-threat
 a, b, c, i.e. one division per point and threat, on ``[K, P]`` arrays (points minor, so
 XLA vectorises along them). The planes fix every point's x, so terrain columns and
-x-offsets are computed once per call, not per path (see :func:`_terrain_height`).
+x-offsets are computed once per call, not per path (see
+:func:`uah_jax.terrain.height_by_columns`).
 """
 
 from __future__ import annotations
 
-import functools
 from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
-import numpy as np
 from jax import lax
 
-from uah_jax.cost.problem import Problem
+from uah_jax.cost.problem import PathSamples, Problem, sample_path
+from uah_jax.terrain import height_by_columns
 from uah_jax.threats.grid_field import sample_field
 
 __all__ = ["CostTerms", "cost_terms", "path_cost", "smooth_cost_terms", "smooth_path_cost",
-           "path_points", "path_objective", "smooth_path_objective"]
+           "path_points", "path_objective", "smooth_path_objective", "total_cost",
+           "yaw_pitch_margins"]
 
 _ALT_SCALE_M = 100.0
 
@@ -72,77 +73,6 @@ def _soft(temperature):
     return step
 
 
-class _Samples(NamedTuple):
-    """Evaluation points of one path in structure-of-arrays form.
-
-    ``x`` depends only on the problem (the planes are fixed), so under ``vmap`` it and
-    everything computed from it alone (terrain columns, x-distances to threats) stay
-    unbatched and are computed once per call, not once per path.
-    """
-
-    x: jnp.ndarray  # [P] km (unbatched)
-    y: jnp.ndarray  # [P] km
-    z: jnp.ndarray  # [P] m
-    t: jnp.ndarray  # [P] h
-    w: jnp.ndarray  # [P] weights (unbatched)
-    wx: jnp.ndarray  # [n+2] waypoint x (unbatched)
-    wy: jnp.ndarray  # [n+2]
-    wz: jnp.ndarray  # [n+2]
-    seg: jnp.ndarray  # [n+1] 3-D segment lengths, km
-
-
-def _samples(problem: Problem, E) -> _Samples:
-    n, m = problem.n_waypoints, problem.segment_samples
-    E = jnp.asarray(E)
-    if E.shape != (2 * n,):
-        raise ValueError(f"`E` must have shape ({2 * n},) for n_waypoints={n}, got {E.shape}")
-    s, g = problem.start, problem.target
-    wx = jnp.concatenate([s[:1], problem.xs, g[:1]])
-    wy = jnp.concatenate([s[1:2], E[:n], g[1:2]])
-    wz = jnp.concatenate([s[2:3], E[n:], g[2:3]])
-    dx, dy, dz = jnp.diff(wx), jnp.diff(wy), jnp.diff(wz)
-    seg = jnp.sqrt(dx * dx + dy * dy + (dz * 1e-3) ** 2)
-    interp, cum_interp, w = _interp_matrices(n, m)
-    # Points as one small matmul [n+2] @ [n+2, P] per coordinate: a dot is materialised,
-    # so XLA does not re-derive the points inside every [K, P] threat element (fusing
-    # concatenations there was measured ~3x slower). Arrival times likewise: the
-    # cumulative length is folded into the constant matrix (no cumsum).
-    t = problem.t0 + (seg @ cum_interp.astype(seg.dtype)) / problem.speed_kmh
-    interp = interp.astype(seg.dtype)
-    return _Samples(wx @ interp, wy @ interp, wz @ interp, t, w.astype(seg.dtype), wx, wy, wz,
-                    seg)
-
-
-@functools.lru_cache(maxsize=64)
-def _interp_matrices(n: int, m: int):
-    """Constant interpolation matrices of the evaluation points (NumPy, cached).
-
-    Returns ``interp [n+2, P]`` (linear weights of the waypoints for each point: p_1..p_n,
-    then ``m`` points inside each of the n+1 segments at fractions ``s/(m+1)``),
-    ``cum_interp [n+1, P]`` (the same applied to cumulative segment length, so
-    ``seg @ cum_interp`` is the path length to each point), and the ``[P]`` cost weights
-    (1 at waypoints, ``1/m`` inside segments).
-    """
-    P = n + (n + 1) * m
-    mat = np.zeros((n + 2, P), np.float32)
-    mat[np.arange(1, n + 1), np.arange(n)] = 1.0
-    w = np.ones(P, np.float32)
-    col = n
-    for k in range(n + 1):
-        for s in range(1, m + 1):
-            f = s / (m + 1)
-            mat[k, col] = 1.0 - f
-            mat[k + 1, col] = f
-            w[col] = 1.0 / m
-            col += 1
-    upper = np.triu(np.ones((n + 1, n + 2), np.float32), k=1)  # cum[j] = sum_{i<j} seg[i]
-    for a in (mat, w):
-        a.setflags(write=False)
-    cum = (upper @ mat).astype(np.float32)
-    cum.setflags(write=False)
-    return mat, cum, w
-
-
 def path_points(problem: Problem, E):
     """The points where threat and collision terms are evaluated.
 
@@ -152,37 +82,12 @@ def path_points(problem: Problem, E):
         points inside each of the n+1 segments (weight ``1/segment_samples``); times are
         arrival times (h) at the UAH speed from ``problem.t0`` at the start point.
     """
-    q = _samples(problem, E)
+    q = sample_path(problem, E)
     pts = jnp.stack([q.x, q.y, q.z], axis=-1)
     return pts, q.t, q.w, jnp.stack([q.wx, q.wy, q.wz], axis=-1), q.seg
 
 
-def _terrain_height(terrain, x, y):
-    """Bilinear terrain height at points whose x is fixed by the problem.
-
-    With x fixed, each point's column pair and x-fraction are constants: the heights are
-    first interpolated in x along those columns (``[P, H]``, unbatched under ``vmap``,
-    so computed once per call), then each point reads two values of its own column and
-    interpolates in y: two scalar gathers per point instead of four. Equal to
-    :meth:`~uah_jax.Terrain.height` up to float rounding.
-    """
-    h = terrain.heights
-    rows, cols = h.shape
-    u = jnp.clip((x - terrain.x_min) / terrain.cell_km, 0.0, cols - 1.0)
-    j0 = jnp.clip(jnp.floor(u).astype(jnp.int32), 0, cols - 2)
-    fu = u - j0
-    ht = h.T
-    col = (ht[j0] + fu[:, None] * (ht[j0 + 1] - ht[j0])).reshape(-1)  # [P * H]
-    v = jnp.clip((y - terrain.y_min) / terrain.cell_km, 0.0, rows - 1.0)
-    i0 = jnp.clip(jnp.floor(v).astype(jnp.int32), 0, rows - 2)
-    fv = v - i0
-    idx = jnp.arange(x.shape[0], dtype=jnp.int32) * rows + i0
-    lo = col.at[idx].get(mode="promise_in_bounds")
-    hi = col.at[idx + 1].get(mode="promise_in_bounds")
-    return lo + fv * (hi - lo)
-
-
-def _threat_cost(problem: Problem, q: _Samples, step):
+def _threat_cost(problem: Problem, q: PathSamples, step):
     """Threat cost (eqs. 25–27) summed over points with their weights, per threat ``[K]``.
 
     All three types are one rational form ``cv (inside (1 + a / (b + c)) + (1 - inside) / d)``
@@ -226,12 +131,12 @@ def _threat_cost(problem: Problem, q: _Samples, step):
 
 
 def _terms(problem: Problem, E, step) -> CostTerms:
-    q = _samples(problem, E)
+    q = sample_path(problem, E)
     n = problem.n_waypoints
     f1 = jnp.sum(q.seg)
 
     # Terrain at every evaluation point (first n are the waypoints).
-    h_t = _terrain_height(problem.terrain, q.x, q.y)
+    h_t = height_by_columns(problem.terrain, q.x, q.y)
     z_wp, h_wp = q.z[:n], h_t[:n]
     # f3 (eq. 29): H_con if z - H_t - H_safe <= H_con, else z - H_t.
     above = step(z_wp - h_wp - problem.h_safe - problem.h_con, _ALT_SCALE_M)
@@ -242,23 +147,41 @@ def _terms(problem: Problem, E, step) -> CostTerms:
 
     f2 = jnp.sum(_threat_cost(problem, q, step))
 
-    dx, dy, dz = jnp.diff(q.wx), jnp.diff(q.wy), jnp.diff(q.wz)
-    hxy2 = jnp.maximum(dx * dx + dy * dy, 1e-12)  # [n+1] km²
-    h_len = jnp.sqrt(hxy2)
-    # g1 (eqs. 30–32): |phi_k| > phi_max  <=>  cos(phi_k) < cos(phi_max).
-    dot = dx[:-1] * dx[1:] + dy[:-1] * dy[1:]
-    cos_phi = dot * lax.rsqrt(hxy2[:-1] * hxy2[1:])
-    phi_max = jnp.minimum(problem.turn_coef * h_len[:-1], problem.max_turn_rad)
-    g1 = problem.lambdas[0] * jnp.sum(step(jnp.cos(phi_max) - cos_phi, 1.0))
-    # g2 (eqs. 33–35): |dz / L_h| > tan(max_pitch), on all n+1 segments.
-    lim = problem.tan_pitch * h_len
-    g2 = problem.lambdas[1] * jnp.sum(step(jnp.abs(dz) * 1e-3 - lim, lim))
+    yaw, pitch, lim = yaw_pitch_margins(problem, q)
+    g1 = problem.lambdas[0] * jnp.sum(step(yaw, 1.0))
+    g2 = problem.lambdas[1] * jnp.sum(step(pitch, lim))
     return CostTerms(f1, f2, f3, g1, g2, g3)
 
 
-def _total(problem: Problem, t: CostTerms):
+def yaw_pitch_margins(problem: Problem, q: PathSamples):
+    """How far each turn and each climb is past its limit (positive: violated).
+
+    The cost (g1, g2) and the verdict (:func:`uah_jax.assess`'s violation counts) read
+    the same comparisons, so a path the cost calls flyable is one the verdict does too.
+
+    Returns:
+        ``(yaw [n], pitch [n+1], pitch_limit [n+1])``: at p_1..p_n, ``cos(phi_max) -
+        cos(phi_k)`` (eqs. 30–32: ``|phi_k| > phi_max`` exactly when it is > 0; compared
+        as cosines, no arctangent), with ``phi_max = min(turn_coef L_h, max_turn)`` and
+        ``L_h`` the incoming horizontal length; on every segment ``|dz| - tan(max_pitch)
+        L_h`` in km (eqs. 33–35, no division), and that limit ``tan(max_pitch) L_h`` (the
+        smooth cost's scale).
+    """
+    dx, dy, dz = jnp.diff(q.wx), jnp.diff(q.wy), jnp.diff(q.wz)
+    hxy2 = jnp.maximum(dx * dx + dy * dy, 1e-12)  # [n+1] km²
+    h_len = jnp.sqrt(hxy2)
+    dot = dx[:-1] * dx[1:] + dy[:-1] * dy[1:]
+    cos_phi = dot * lax.rsqrt(hxy2[:-1] * hxy2[1:])
+    phi_max = jnp.minimum(problem.turn_coef * h_len[:-1], problem.max_turn_rad)
+    yaw = jnp.cos(phi_max) - cos_phi
+    lim = problem.tan_pitch * h_len
+    return yaw, jnp.abs(dz) * 1e-3 - lim, lim
+
+
+def total_cost(problem: Problem, terms: CostTerms):
+    """J of eq. 19 from its six terms: ``w1 f1 + w2 f2 + w3 f3 + g1 + g2 + g3``."""
     w = problem.weights
-    return w[0] * t.f1 + w[1] * t.f2 + w[2] * t.f3 + t.g1 + t.g2 + t.g3
+    return w[0] * terms.f1 + w[1] * terms.f2 + w[2] * terms.f3 + terms.g1 + terms.g2 + terms.g3
 
 
 def cost_terms(problem: Problem, E) -> CostTerms:
@@ -271,7 +194,7 @@ def cost_terms(problem: Problem, E) -> CostTerms:
 
 def path_cost(problem: Problem, E):
     """The exact cost J (eq. 19) of one path ``E [2n]``; ``vmap`` it for populations."""
-    return _total(problem, cost_terms(problem, E))
+    return total_cost(problem, cost_terms(problem, E))
 
 
 def smooth_cost_terms(problem: Problem, E, temperature) -> CostTerms:
@@ -284,7 +207,7 @@ def smooth_path_cost(problem: Problem, E, temperature):
 
     Use for gradients only; report :func:`path_cost`.
     """
-    return _total(problem, smooth_cost_terms(problem, E, temperature))
+    return total_cost(problem, smooth_cost_terms(problem, E, temperature))
 
 
 def path_objective(E, problem: Problem):

@@ -26,10 +26,9 @@ from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
-from jax import lax
 
-from uah_jax.cost.problem import Problem
-from uah_jax.cost.terms import CostTerms, _samples, _total, cost_terms
+from uah_jax.cost.problem import Problem, sample_path
+from uah_jax.cost.terms import CostTerms, cost_terms, total_cost, yaw_pitch_margins
 from uah_jax.segments import field_segment_min, terrain_clearance
 
 __all__ = ["Assessment", "assess", "assess_many", "segment_times", "CLEARANCE_TOL_M"]
@@ -140,7 +139,7 @@ def assess(problem: Problem, E) -> Assessment:
         Eqs. 19–37; ``docs/model.md`` §9.1 ("Whole-path verdict").
     """
     terms = cost_terms(problem, E)
-    q = _samples(problem, E)
+    q = sample_path(problem, E)
     fld = problem.field
     radius = fld.radius
     active = fld.active
@@ -160,19 +159,15 @@ def assess(problem: Problem, E) -> Assessment:
     collisions = jnp.sum(clearance < -CLEARANCE_TOL_M, dtype=jnp.int32)
 
     # Yaw and pitch, with the cost's own comparisons (eqs. 30–35).
-    dx, dy, dz = jnp.diff(q.wx), jnp.diff(q.wy), jnp.diff(q.wz)
-    hxy2 = jnp.maximum(dx * dx + dy * dy, 1e-12)
-    h_len = jnp.sqrt(hxy2)
-    cos_phi = (dx[:-1] * dx[1:] + dy[:-1] * dy[1:]) * lax.rsqrt(hxy2[:-1] * hxy2[1:])
-    phi_max = jnp.minimum(problem.turn_coef * h_len[:-1], problem.max_turn_rad)
-    yaw = jnp.sum(jnp.cos(phi_max) - cos_phi > 0, dtype=jnp.int32)
-    pitch = jnp.sum(jnp.abs(dz) * 1e-3 - problem.tan_pitch * h_len > 0, dtype=jnp.int32)
+    yaw_margin, pitch_margin, _ = yaw_pitch_margins(problem, q)
+    yaw = jnp.sum(yaw_margin > 0, dtype=jnp.int32)
+    pitch = jnp.sum(pitch_margin > 0, dtype=jnp.int32)
 
     sampled_feasible = (terms.g1 == 0) & (terms.g2 == 0) & (terms.g3 == 0)
     feasible = sampled_feasible & (collisions == 0)
     clear = sampled_clear & ~jnp.any(inside)
     return Assessment(
-        terms=terms, cost=_total(problem, terms), feasible=feasible, clear=clear,
+        terms=terms, cost=total_cost(problem, terms), feasible=feasible, clear=clear,
         success=feasible & clear, intrusions=intrusions, closest=closest,
         yaw_violations=yaw, pitch_violations=pitch, collisions=collisions,
         clearance=clearance, sampled_feasible=sampled_feasible,

@@ -34,10 +34,12 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from uah_jax.cost.problem import Problem
-from uah_jax.cost.terms import _samples, _terrain_height, path_cost, smooth_path_cost
+from uah_jax._checks import check_int
+from uah_jax.cost.problem import Problem, sample_path
+from uah_jax.cost.terms import path_cost, smooth_path_cost
 from uah_jax.plan._assess import segment_times
 from uah_jax.plan.lift import end_altitudes
+from uah_jax.terrain import height_by_columns
 from uah_jax.threats.grid_field import GridField, sample_field
 
 __all__ = ["Encoding", "Encoded", "encode", "decode_theta", "encoded_objective",
@@ -65,9 +67,7 @@ class Encoding:
     local: float | None = None
 
     def __post_init__(self):
-        if isinstance(self.harmonics, bool) or not isinstance(self.harmonics, int) \
-                or self.harmonics < 0:
-            raise ValueError(f"`harmonics` (={self.harmonics!r}) must be an integer >= 0")
+        check_int("harmonics", self.harmonics, 0)
         if self.altitude not in ALTITUDES:
             raise ValueError(f"`altitude` (={self.altitude!r}) must be one of {ALTITUDES}")
         if self.local is not None and not 0.0 < float(self.local) <= 1.0:
@@ -179,8 +179,8 @@ def _terrain_altitude(problem: Problem, y):
     wy = jnp.concatenate([s[1:2], y, t[1:2]])
     # One lookup for waypoints and samples; x is fixed by the planes, so the cost's
     # column-wise bilinear sampler applies (and agrees with the cost to the last bit).
-    h = _terrain_height(problem.terrain, jnp.concatenate([problem.xs, lerp(wx)]),
-                        jnp.concatenate([y, lerp(wy)]))
+    h = height_by_columns(problem.terrain, jnp.concatenate([problem.xs, lerp(wx)]),
+                          jnp.concatenate([y, lerp(wy)]))
     z = h[:n] + problem.h_safe + problem.h_con - _REPAIR_MARGIN_M
     if m == 0:
         return z
@@ -236,7 +236,7 @@ def _sagitta_penalty(E, p: Problem):
     """
     n, m = p.n_waypoints, p.segment_samples
     fld = p.field
-    q = _samples(p, E)
+    q = sample_path(p, E)
     d2, _ = sample_field(fld, p.columns, q.x, q.y, q.t)  # [K, P]
     dxy = jnp.hypot(jnp.diff(q.wx), jnp.diff(q.wy)) / (m + 1)  # [n+1] point spacing
     wp = jnp.maximum(dxy[:-1], dxy[1:])  # p_1..p_n: the wider of their two segments

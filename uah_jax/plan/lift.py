@@ -21,8 +21,7 @@ from typing import NamedTuple
 import jax.numpy as jnp
 from jax import lax
 
-from uah_jax.cost.problem import Problem
-from uah_jax.cost.terms import _samples
+from uah_jax.cost.problem import Problem, sample_path
 from uah_jax.plan._assess import segment_ends, terrain_floors
 from uah_jax.segments import line_breaks, piece_points, pieces, terrain_clearance
 
@@ -72,7 +71,7 @@ def lift_path(problem: Problem, E, rounds: int = LIFT_ROUNDS,
         raise ValueError(f"`E` must have shape ({2 * n},) for n_waypoints={n}, got {E.shape}")
 
     def one(_, E):
-        q = _samples(problem, E)
+        q = sample_path(problem, E)
         a, b = segment_ends(q)
         fa, fb = terrain_floors(problem, q)
         above, s = terrain_clearance(problem.terrain, a, b, fa, fb)

@@ -32,6 +32,7 @@ import jax
 import jax.numpy as jnp
 
 from uah_jax import optim
+from uah_jax._checks import check_int, check_optional_int
 from uah_jax.cost.problem import Problem, decode
 from uah_jax.cost.terms import path_cost
 from uah_jax.plan._assess import Assessment, assess
@@ -84,9 +85,7 @@ class PlanConfig:
                                 f"{type(getattr(self, name)).__name__}")
         for name, low in (("colony_size", 3), ("restarts", 1), ("limit", 0),
                           ("polish_evals", 0), ("polish_colony_size", 3)):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, int) or v < low:
-                raise ValueError(f"`{name}` (={v!r}) must be an integer >= {low}")
+            check_int(name, getattr(self, name), low)
         if self.polish_evals and self.polish_evals < 2 * self.polish_colony_size + 1:
             raise ValueError(f"`polish_evals` (={self.polish_evals}) must be 0 or >= "
                              f"2 * polish_colony_size + 1 (={2 * self.polish_colony_size + 1})")
@@ -140,8 +139,8 @@ def _plan_core(key, problem: Problem, search_problem: Problem | None,
     k_runs = jax.random.split(k_glob, cfg.restarts)
     if cfg.restarts == 1:
         # One colony called directly: a vmap over one restart batches the colony's
-        # program once more (slower tracing) and leaves layout copies in its loops
-        # (plan_paths ran 2-3x slower on a CPU)
+        # program once more (slower tracing) and leaves layout copies in its loops,
+        # which slow every iteration
         runs = jax.tree_util.tree_map(lambda a: a[None], run(k_runs[0]))
     else:
         runs = jax.vmap(run)(k_runs)
@@ -266,8 +265,6 @@ def plan_paths(keys, problem: Problem, *, search_problem: Problem | None = None,
     if getattr(keys, "ndim", 0) != 1:
         raise ValueError(f"`keys` must be a 1-D array of keys, got shape "
                          f"{getattr(keys, 'shape', None)}")
-    if chunk_size is not None and (isinstance(chunk_size, bool) or int(chunk_size) < 1):
-        raise ValueError(f"`chunk_size` (={chunk_size!r}) must be None or >= 1")
-    chunk = None if chunk_size is None else int(chunk_size)
+    chunk = check_optional_int("chunk_size", chunk_size, 1)
     return optim.map_seeds(_plan_many_jit, keys, problem, search_problem, devices=devices,
                            cfg=_config(options), chunk=chunk)
