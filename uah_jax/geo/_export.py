@@ -41,12 +41,12 @@ from __future__ import annotations
 import json
 import math
 import os
-import tempfile
 from typing import Any, NamedTuple
 from xml.sax.saxutils import escape
 
 import numpy as np
 
+from uah_jax._io import atomic_write
 from uah_jax.geo.rings import orient
 
 __all__ = ["Route", "route", "export", "FORMATS"]
@@ -429,19 +429,6 @@ def _format_of(path: str, format: str | None) -> str:
                      f"{known} or pass `format=` ({sorted(FORMATS)})")
 
 
-def _write_atomic(path: str, text: str) -> None:
-    folder = os.path.dirname(os.path.abspath(path))
-    fd, tmp = tempfile.mkstemp(dir=folder, prefix=".uah-jax-export-")
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8", newline="\n") as fh:
-            fh.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-
-
 def export(plan_or_mission, path, format: str | None = None, *, scenario=None,
            which="route", firmware: str = "px4", above_terrain: bool = False) -> str:
     """Writes a planned path (and the scenario's threats and zones) for other software.
@@ -485,5 +472,5 @@ def export(plan_or_mission, path, format: str | None = None, *, scenario=None,
         text = json.dumps(geojson_dict(r), indent=1) + "\n"
     else:
         text = _kml_text(r)
-    _write_atomic(path, text)
+    atomic_write(path, text)
     return path

@@ -26,9 +26,10 @@ import json
 import os
 import secrets
 from dataclasses import dataclass, field
-from typing import Any
 
 import numpy as np
+
+from uah_jax._io import atomic_write, to_jsonable
 
 __all__ = ["PlanRecord", "Mission", "plan_label", "FORMAT_VERSION"]
 
@@ -279,17 +280,16 @@ class Mission:
                 elif f.name == "warning_point":
                     d[f.name] = None if v is None else [float(a) for a in np.asarray(v)]
                 else:
-                    d[f.name] = _jsonable(v)
+                    d[f.name] = to_jsonable(v)
             plans.append(d)
         meta = {"format": FORMAT_VERSION, "record_id": rid, "scenario": self.scenario,
-                "strategy": self.strategy, "options": _jsonable(self.options),
+                "strategy": self.strategy, "options": to_jsonable(self.options),
                 "status": self.status, "kinds": list(self.kinds),
-                "exposure": _jsonable(self.exposure), "timings": _jsonable(self.timings),
+                "exposure": to_jsonable(self.exposure), "timings": to_jsonable(self.timings),
                 "plans": plans}
         arrays["record_id"] = np.asarray(rid)
-        _atomic(os.path.join(folder, "mission.npz"), lambda fh: np.savez(fh, **arrays))
-        _atomic(os.path.join(folder, "mission.json"),
-                lambda fh: fh.write(json.dumps(meta, indent=1).encode("utf-8")))
+        atomic_write(os.path.join(folder, "mission.npz"), lambda fh: np.savez(fh, **arrays))
+        atomic_write(os.path.join(folder, "mission.json"), json.dumps(meta, indent=1))
         self.record_id = rid
         return folder
 
@@ -336,39 +336,5 @@ def _margin(c: np.ndarray, i: int) -> str:
     return f"{c[i]:.2f}" if i < len(c) else "-"
 
 
-def _jsonable(v: Any):
-    if isinstance(v, dict):
-        return {str(k): _jsonable(a) for k, a in v.items()}
-    if isinstance(v, (list, tuple)):
-        return [_jsonable(a) for a in v]
-    if isinstance(v, np.ndarray):
-        return _jsonable(v.tolist())
-    if isinstance(v, (np.bool_, bool)):
-        return bool(v)
-    if isinstance(v, (np.integer,)):
-        return int(v)
-    if isinstance(v, (np.floating, float)):
-        f = float(v)
-        return f if np.isfinite(f) else (None if np.isnan(f) else ("inf" if f > 0 else "-inf"))
-    return v
-
-
 def _float(v) -> float:
     return float("nan") if v is None else float(v)
-
-
-def _atomic(path: str, write) -> None:
-    """Writes ``path`` via a fresh temporary file in its folder, then ``os.replace``."""
-    folder, name = os.path.split(os.path.abspath(path))
-    tmp = os.path.join(folder, f".{name}.{os.getpid()}.{secrets.token_hex(4)}.part")
-    fh = open(tmp, "xb")  # opened before the try: never unlink a name we did not create
-    try:
-        with fh:
-            write(fh)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise

@@ -24,7 +24,6 @@ import hashlib
 import json
 import os
 import sys
-import tempfile
 import time
 from collections.abc import Sequence
 from pathlib import Path
@@ -32,6 +31,8 @@ from typing import Any
 
 import numpy as np
 
+from uah_jax._checks import check_int
+from uah_jax._io import atomic_write
 from uah_jax.study import algorithms as _algos
 from uah_jax.study import problems as _problems
 from uah_jax.study import stats as _stats
@@ -105,17 +106,7 @@ def _cell_paths(out: Path, problem: str, algorithm: str) -> tuple[Path, Path]:
 def _save_cell(out: Path, cell: Cell) -> None:
     """The ``.npz`` first, then the ``.json`` (which marks the cell done), each atomic."""
     jpath, npath = _cell_paths(out, cell.problem, cell.algorithm)
-    npath.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=npath.parent, prefix=f".{npath.name}.", suffix=".tmp")
-    os.close(fd)
-    try:
-        with open(tmp, "wb") as f:
-            np.savez(f, **cell.arrays)
-        os.replace(tmp, npath)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    atomic_write(npath, lambda fh: np.savez(fh, **cell.arrays), make_parents=True)
     digest = hashlib.sha256(npath.read_bytes()).hexdigest()
     write_json(jpath, dict(identity=cell.identity, summary=cell.summary, npz_sha256=digest))
 
@@ -140,7 +131,7 @@ def _load_cell(out: Path, identity: dict) -> Cell | None:
 
 def _compute_cell(problem, algorithm: str, keys, evals: int, identity: dict, devices,
                   chunk_size) -> Cell:
-    import uah_jax
+    from uah_jax.plan import assess_many
 
     batch = _algos.run_algorithm(algorithm, problem, keys, evals, devices=devices,
                                  chunk_size=chunk_size)
@@ -149,7 +140,7 @@ def _compute_cell(problem, algorithm: str, keys, evals: int, identity: dict, dev
                   converged_at=batch.converged_at)
     success = None
     if problem.is_path:
-        a = uah_jax.assess_many(problem.problem, batch.best_x)
+        a = assess_many(problem.problem, batch.best_x)
         success = np.asarray(a.success)
         arrays["success"] = success
         arrays["feasible"] = np.asarray(a.feasible)
@@ -207,10 +198,8 @@ def run(problems: Sequence[str] = _problems.DEFAULT_PROBLEMS,
     """
     import jax
 
-    if isinstance(seeds, bool) or not isinstance(seeds, int) or seeds < 1:
-        raise ValueError(f"`seeds` (={seeds!r}) must be an integer >= 1")
-    if isinstance(evals, bool) or not isinstance(evals, int) or evals < 3 * _algos.SN:
-        raise ValueError(f"`evals` (={evals!r}) must be an integer >= {3 * _algos.SN}")
+    check_int("seeds", seeds, 1)
+    check_int("evals", evals, 3 * _algos.SN)
     known = set(_algos.DEFAULT_ALGORITHMS)
     bad = [a for a in algorithms if a not in known]
     if bad:

@@ -12,13 +12,15 @@ import json
 import os
 import platform
 import statistics
-import tempfile
 import time
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any, NamedTuple
 
 import numpy as np
+
+from uah_jax._checks import check_int
+from uah_jax._io import atomic_write, to_jsonable
 
 __all__ = ["Timing", "timed", "quantiles", "machine", "write_json", "write_text"]
 
@@ -57,8 +59,7 @@ def timed(fn: Callable, *args, repeats: int = 5, warmup: int = 1, min_time: floa
     """
     import jax
 
-    if repeats < 1:
-        raise ValueError(f"`repeats` (={repeats}) must be >= 1")
+    check_int("repeats", repeats, 1)
     first = float("nan")
     value = None
     for i in range(max(0, warmup)):
@@ -103,32 +104,17 @@ def machine() -> dict:
 
 
 def write_text(path, text: str) -> Path:
-    """Writes ``text`` to ``path`` atomically (temporary file, then ``os.replace``)."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w") as f:
-            f.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-    return path
+    """Writes ``text`` to ``path`` atomically (:func:`uah_jax._io.atomic_write`), creating
+    missing parent folders."""
+    atomic_write(path, text, make_parents=True)
+    return Path(path)
 
 
 def write_json(path, obj) -> Path:
-    """Writes ``obj`` as indented JSON to ``path`` atomically; NumPy values become lists
-    and floats."""
-    return write_text(path, json.dumps(obj, indent=1, default=_jsonable) + "\n")
+    """Writes ``obj`` as indented JSON to ``path`` atomically; NumPy values and paths
+    become plain JSON values (:func:`uah_jax._io.to_jsonable`).
 
-
-def _jsonable(o):
-    if isinstance(o, np.ndarray):
-        return o.tolist()
-    if isinstance(o, np.generic):
-        return o.item()
-    if isinstance(o, Path):
-        return str(o)
-    raise TypeError(f"not JSON serialisable: {type(o).__name__}")
+    Python floats keep JSON's ``NaN`` / ``Infinity``: a study reads its cells' summaries
+    back as floats when it resumes.
+    """
+    return write_text(path, json.dumps(obj, indent=1, default=to_jsonable) + "\n")
