@@ -157,8 +157,10 @@ def test_show_from_json(tmp_path, capsys):
 
 def test_forecast_runs_once_and_writes_three_pngs(tmp_path, capsys, monkeypatch):
     calls = []
-    real = uah_jax.threats.forecast
-    monkeypatch.setattr(uah_jax.threats, "forecast",
+    from uah_jax.threats.forecast import api as forecast_api
+
+    real = forecast_api.forecast
+    monkeypatch.setattr(forecast_api, "forecast",
                         lambda *a, **k: calls.append(k) or real(*a, **k))
     assert cli.main(["forecast", "map1", "--out", str(tmp_path), "--particles", "32",
                      "--horizon", "0.2"]) == 0

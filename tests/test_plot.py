@@ -25,7 +25,7 @@ from uah_jax.plot import (
     plot_scenario,
     plot_zone_boundaries,
 )
-from uah_jax.plot._style import ground_height, pyplot, save_figure
+from uah_jax.plot.style import ground_height, pyplot, save_figure
 from uah_jax.scenario import THREAT_KINDS, Scenario, TerrainSpec, Threat
 from uah_jax.threats.zones import zone_boundary
 

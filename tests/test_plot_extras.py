@@ -13,9 +13,9 @@ import numpy as np
 import pytest
 
 from uah_jax.plot import compact_figures, plot_distance_fields, plot_forecast_sweep
-from uah_jax.plot._style import pyplot
 from uah_jax.plot.notebook import figure_png
 from uah_jax.plot.study import plot_sweeps
+from uah_jax.plot.style import pyplot
 from uah_jax.scenario import THREAT_KINDS
 
 EXTENT = (0.0, 40.0, 0.0, 30.0)  # 41 x 31 nodes at 1 km

@@ -15,8 +15,8 @@ import tempfile
 from uah_jax import scenarios
 from uah_jax.scenario import Scenario
 
-__all__ = ["CliError", "load_scenario", "check_out_dir", "write_png", "format_terms",
-           "one_line"]
+__all__ = ["CliError", "command_parser", "add_out_option", "load_scenario", "check_out_dir",
+           "write_png", "format_terms", "one_line"]
 
 
 class CliError(Exception):
@@ -28,6 +28,33 @@ def one_line(message) -> str:
     return " ".join(part.strip() for part in str(message).splitlines() if part.strip())
 
 
+def command_parser(subparsers, name: str, doc: str, help: str, *, scenario: bool = True):
+    """The ``ArgumentParser`` of one command, added to ``subparsers``.
+
+    Args:
+        subparsers: the object returned by ``ArgumentParser.add_subparsers``.
+        name: the command's name.
+        doc: the command module's docstring; its first paragraph (without reST's double
+            backquotes) is the description ``uah-jax NAME --help`` prints.
+        help: the one line ``uah-jax --help`` prints for the command.
+        scenario: add the positional ``scenario`` (a preset name or a scenario JSON
+            file, read by :func:`load_scenario`).
+
+    Returns:
+        The new ``ArgumentParser``.
+    """
+    p = subparsers.add_parser(name, help=help,
+                              description=doc.split("\n\n")[0].replace("``", ""))
+    if scenario:
+        p.add_argument("scenario", help="map1, map2 or a scenario .json file")
+    return p
+
+
+def add_out_option(parser, default: str) -> None:
+    """Adds ``--out``, the output folder (checked by :func:`check_out_dir`)."""
+    parser.add_argument("--out", default=default, help=f"output folder (default: {default})")
+
+
 def load_scenario(spec: str) -> Scenario:
     """A preset by name (``map1``, ``map2``), or a scenario JSON file by path.
 
@@ -36,7 +63,8 @@ def load_scenario(spec: str) -> Scenario:
             JSON file (as written by :meth:`~uah_jax.Scenario.to_json`).
 
     Returns:
-        The validated :class:`~uah_jax.Scenario`.
+        The validated :class:`~uah_jax.Scenario`, its DEM file (if any) read and checked
+        against its bounds.
 
     Raises:
         CliError: an unknown name, a file that cannot be read, is not valid JSON or
@@ -48,7 +76,10 @@ def load_scenario(spec: str) -> Scenario:
         raise CliError(f"unknown scenario {spec!r}: use one of {sorted(scenarios.PRESETS)} "
                        "or a scenario .json file")
     try:
-        return Scenario.from_json(spec)
+        scenario = Scenario.from_json(spec)
+        if scenario.terrain.kind == "file":
+            scenario.heights()  # read and check its DEM now, so its errors are the user's
+        return scenario
     except OSError as e:  # missing, unreadable, a folder; or its DEM file
         reason = e.strerror or str(e)
         if e.filename is not None and os.fspath(e.filename) == spec:
@@ -101,7 +132,7 @@ def write_png(fig, path: str, *, dpi: int = 110) -> str:
     Raises:
         CliError: if the file cannot be written (nothing is left under ``path``).
     """
-    from uah_jax.plot._style import pyplot, save_figure
+    from uah_jax.plot.style import pyplot, save_figure
 
     try:
         return save_figure(fig, path, dpi=dpi)

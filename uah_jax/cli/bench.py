@@ -16,24 +16,17 @@ set by the user is left alone.
 
 from __future__ import annotations
 
-from uah_jax.cli._common import CliError, check_out_dir
+from uah_jax.cli._common import CliError, add_out_option, check_out_dir, command_parser
 
 __all__ = ["add_parser", "run"]
 
 
 def add_parser(subparsers):
-    """Adds ``bench`` to an ``argparse`` subparsers object.
-
-    Args:
-        subparsers: the object returned by ``ArgumentParser.add_subparsers``.
-
-    Returns:
-        The new ``ArgumentParser``.
-    """
+    """Adds ``bench`` to ``subparsers`` (:func:`~uah_jax.cli._common.command_parser`)."""
     from uah_jax.study import DEFAULT_ALGORITHMS, DEFAULT_EVALS, DEFAULT_PROBLEMS, DEFAULT_SEEDS
 
-    p = subparsers.add_parser("bench", help="many-seed comparison study of the optimisers",
-                              description=__doc__.split("\n\n")[0].replace("``", ""))
+    p = command_parser(subparsers, "bench", __doc__,
+                       help="many-seed comparison study of the optimisers", scenario=False)
     p.add_argument("--problems", nargs="+", default=list(DEFAULT_PROBLEMS), metavar="P",
                    help="problems: " + ", ".join(DEFAULT_PROBLEMS) + " or scenario .json "
                    "files (default: all of those names)")
@@ -50,7 +43,7 @@ def add_parser(subparsers):
                    help="shard seeds over devices: 'auto' (default: all; on a CPU one per "
                    "core), 'all' or a number")
     p.add_argument("--no-pictures", action="store_true", help="tables only")
-    p.add_argument("--out", default="uah_bench", help="output folder (default: uah_bench)")
+    add_out_option(p, "uah_bench")
     return p
 
 

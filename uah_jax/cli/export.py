@@ -21,25 +21,19 @@ import os
 
 import numpy as np
 
-import uah_jax
-from uah_jax.cli._common import CliError, load_scenario, one_line
-from uah_jax.geo._export import FORMATS
+from uah_jax.cli._common import CliError, command_parser, load_scenario, one_line
+from uah_jax.cost.problem import decode, make_problem, straight_line
+from uah_jax.geo import FORMATS, export
+from uah_jax.scenario import Scenario
 
 __all__ = ["add_parser", "run"]
 
 
 def add_parser(subparsers):
-    """Adds ``export`` to an ``argparse`` subparsers object.
-
-    Args:
-        subparsers: the object returned by ``ArgumentParser.add_subparsers``.
-
-    Returns:
-        The new ``ArgumentParser``.
-    """
-    p = subparsers.add_parser(
-        "export", help="write a path as a .plan, .waypoints, .geojson or .kml mission file",
-        description=__doc__.split("\n\n")[0].replace("``", ""))
+    """Adds ``export`` to ``subparsers`` (:func:`~uah_jax.cli._common.command_parser`)."""
+    p = command_parser(
+        subparsers, "export", __doc__, scenario=False,
+        help="write a path as a .plan, .waypoints, .geojson or .kml mission file")
     p.add_argument("scenario", nargs="?", default=None,
                    help="a scenario .json file with a geographic reference (optional with "
                    "--mission)")
@@ -118,7 +112,7 @@ def run(args) -> int:
         scenario = load_scenario(args.scenario)
     elif mission is not None:
         try:
-            scenario = uah_jax.Scenario.from_dict(mission.scenario)
+            scenario = Scenario.from_dict(mission.scenario)
         except (ValueError, TypeError, OSError) as e:
             raise CliError(f"mission record {args.mission!r}: {one_line(e)}") from None
     else:
@@ -133,15 +127,15 @@ def run(args) -> int:
     elif args.waypoints is not None:
         waypoints, what = _read_waypoints(args.waypoints), f"the path {args.waypoints}"
     else:
-        problem = uah_jax.make_problem(scenario, n_waypoints=args.n)
-        waypoints = np.asarray(uah_jax.decode(problem, uah_jax.straight_line(problem)))
+        problem = make_problem(scenario, n_waypoints=args.n)
+        waypoints = np.asarray(decode(problem, straight_line(problem)))
         what = f"the straight S->T line ({args.n} waypoints)"
     folder = os.path.dirname(os.path.abspath(args.out))
     if not os.path.isdir(folder):
         raise CliError(f"cannot write {args.out!r}: folder {folder!r} does not exist")
     try:
-        uah_jax.export(waypoints, args.out, args.format, scenario=scenario, which=which,
-                       firmware=args.firmware, above_terrain=args.above_terrain)
+        export(waypoints, args.out, args.format, scenario=scenario, which=which,
+               firmware=args.firmware, above_terrain=args.above_terrain)
     except ImportError as e:
         raise CliError(one_line(e)) from None
     except (ValueError, TypeError) as e:

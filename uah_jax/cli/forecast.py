@@ -1,7 +1,7 @@
 """``uah-jax forecast SCENARIO [--out DIR] [--seed S] [--particles P] [--horizon H]``:
 forecast a scenario's threats, print a summary and write the forecast pictures.
 
-Runs the Monte Carlo threat forecast once (:func:`uah_jax.threats.forecast`: particle
+Runs the Monte Carlo threat forecast once (:func:`uah_jax.forecast`: particle
 motion, diffusion of eqs. 17–18 and no-fly zones of sec. 3.2.4; see ``docs/model.md`` §4),
 prints its slices, its wall time (compilation included) and, per threat, the zone area at
 the first and last slice and the mean drift, and writes ``DIR/<name>_diffusion.png``
@@ -17,26 +17,24 @@ import time
 import jax
 import numpy as np
 
-import uah_jax
-from uah_jax.cli._common import CliError, check_out_dir, load_scenario
+from uah_jax.cli._common import (
+    CliError,
+    add_out_option,
+    check_out_dir,
+    command_parser,
+    load_scenario,
+)
 from uah_jax.plot import forecast_figures
+from uah_jax.threats.forecast import api as forecast_api
 
 __all__ = ["add_parser", "run"]
 
 
 def add_parser(subparsers):
-    """Adds ``forecast`` to an ``argparse`` subparsers object.
-
-    Args:
-        subparsers: the object returned by ``ArgumentParser.add_subparsers``.
-
-    Returns:
-        The new ``ArgumentParser``.
-    """
-    p = subparsers.add_parser("forecast", help="Monte Carlo threat forecast and its pictures",
-                              description=__doc__.split("\n\n")[0].replace("``", ""))
-    p.add_argument("scenario", help="map1, map2 or a scenario .json file")
-    p.add_argument("--out", default="out", help="output folder (default: out)")
+    """Adds ``forecast`` to ``subparsers`` (:func:`~uah_jax.cli._common.command_parser`)."""
+    p = command_parser(subparsers, "forecast", __doc__,
+                       help="Monte Carlo threat forecast and its pictures")
+    add_out_option(p, "out")
     p.add_argument("--seed", type=int, default=0, help="PRNG seed (default: 0)")
     p.add_argument("--particles", type=int, default=512,
                    help="particles per threat (default: 512)")
@@ -64,7 +62,7 @@ def run(args) -> int:
         raise CliError(f"scenario {scenario.name!r} has no threats to forecast")
     check_out_dir(args.out)
     t = time.perf_counter()
-    fc = jax.block_until_ready(uah_jax.threats.forecast(
+    fc = jax.block_until_ready(forecast_api.forecast(
         jax.random.key(args.seed), scenario, horizon_h=args.horizon, particles=args.particles))
     elapsed = time.perf_counter() - t
     times = np.asarray(fc.times)

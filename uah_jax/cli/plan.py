@@ -27,9 +27,16 @@ import warnings
 import jax
 import numpy as np
 
-import uah_jax
 from uah_jax import optim
-from uah_jax.cli._common import CliError, check_out_dir, load_scenario
+from uah_jax._io import atomic_write
+from uah_jax.cli._common import (
+    CliError,
+    add_out_option,
+    check_out_dir,
+    command_parser,
+    load_scenario,
+)
+from uah_jax.geo import export
 from uah_jax.mission import (
     STRATEGIES,
     compare_strategies,
@@ -38,22 +45,13 @@ from uah_jax.mission import (
     recommended_planner,
     world_keys,
 )
-from uah_jax.mission.record import _atomic
 
 __all__ = ["add_parser", "run"]
 
 def add_parser(subparsers):
-    """Adds ``plan`` to an ``argparse`` subparsers object.
-
-    Args:
-        subparsers: the object returned by ``ArgumentParser.add_subparsers``.
-
-    Returns:
-        The new ``ArgumentParser``.
-    """
-    p = subparsers.add_parser("plan", help="fly a mission (predict, plan, warn, replan)",
-                              description=__doc__.split("\n\n")[0].replace("``", ""))
-    p.add_argument("scenario", help="map1, map2 or a scenario .json file")
+    """Adds ``plan`` to ``subparsers`` (:func:`~uah_jax.cli._common.command_parser`)."""
+    p = command_parser(subparsers, "plan", __doc__,
+                       help="fly a mission (predict, plan, warn, replan)")
     p.add_argument("--algo", default="recommended",
                    help="'recommended' (uah_jax.plan_path: safe, flyable plans; ignores "
                    f"--colony/--max-iter) or a registry optimiser, one of "
@@ -65,7 +63,7 @@ def add_parser(subparsers):
                    help="compare the four strategies over this many true worlds "
                    "(the replanning ones; fixed plans over max(N, 1000)); 0: no comparison "
                    "(default: 1, the mission's own world)")
-    p.add_argument("--out", default="uah_out", help="output folder (default: uah_out)")
+    add_out_option(p, "uah_out")
     p.add_argument("--export", default=None, metavar="FILE",
                    help="also write the flown route as a mission file: .plan "
                    "(QGroundControl), .waypoints (ArduPilot), .geojson or .kml (needs a "
@@ -166,7 +164,7 @@ def run(args) -> int:
         signal.signal(signal.SIGINT, previous)
     if args.export:
         try:
-            written = uah_jax.export(mission, args.export, scenario=scenario)
+            written = export(mission, args.export, scenario=scenario)
         except (ImportError, ValueError, OSError) as e:
             raise CliError(f"cannot export to {args.export!r}: {e}") from None
         print(f"wrote {written or args.export}")
@@ -202,10 +200,10 @@ def run(args) -> int:
             sys.stderr.write("\n")
             print(format_comparison(cmp))
             path = os.path.join(out, "strategies.json")
-            _atomic(path, lambda fh: fh.write(json.dumps(cmp, indent=1).encode()))
+            atomic_write(path, json.dumps(cmp, indent=1))
             print(f"wrote {path}")
-            from uah_jax.plot._style import pyplot, save_figure
             from uah_jax.plot.mission import plot_exposure
+            from uah_jax.plot.style import pyplot, save_figure
 
             fig = plot_exposure(cmp, title=scenario.name)
             try:

@@ -16,26 +16,28 @@ import os
 
 import numpy as np
 
-import uah_jax
-from uah_jax.cli._common import CliError, check_out_dir, format_terms, load_scenario, write_png
+from uah_jax.cli._common import (
+    CliError,
+    add_out_option,
+    check_out_dir,
+    command_parser,
+    format_terms,
+    load_scenario,
+    write_png,
+)
+from uah_jax.cost.problem import decode, make_problem, straight_line
+from uah_jax.cost.terms import cost_terms, path_cost
+from uah_jax.plan import assess
 from uah_jax.plot import plot_scenario
 
 __all__ = ["add_parser", "run"]
 
 
 def add_parser(subparsers):
-    """Adds ``show`` to an ``argparse`` subparsers object.
-
-    Args:
-        subparsers: the object returned by ``ArgumentParser.add_subparsers``.
-
-    Returns:
-        The new ``ArgumentParser``.
-    """
-    p = subparsers.add_parser("show", help="cost of the straight S->T line and a picture",
-                              description=__doc__.split("\n\n")[0].replace("``", ""))
-    p.add_argument("scenario", help="map1, map2 or a scenario .json file")
-    p.add_argument("--out", default="out", help="output folder (default: out)")
+    """Adds ``show`` to ``subparsers`` (:func:`~uah_jax.cli._common.command_parser`)."""
+    p = command_parser(subparsers, "show", __doc__,
+                       help="cost of the straight S->T line and a picture")
+    add_out_option(p, "out")
     p.add_argument("--n", type=int, default=20, help="number of waypoints (default: 20)")
     return p
 
@@ -53,17 +55,17 @@ def run(args) -> int:
         raise CliError(f"--n must be >= 1 (got {args.n})")
     scenario = load_scenario(args.scenario)
     check_out_dir(args.out)
-    problem = uah_jax.make_problem(scenario, n_waypoints=args.n)
-    E = uah_jax.straight_line(problem)
-    terms = uah_jax.cost_terms(problem, E)
-    total = uah_jax.path_cost(problem, E)
+    problem = make_problem(scenario, n_waypoints=args.n)
+    E = straight_line(problem)
+    terms = cost_terms(problem, E)
+    total = path_cost(problem, E)
     print(f"scenario {scenario.name}: {len(scenario.threats)} threats, map "
           f"{scenario.extent[0]:g} x {scenario.extent[1]:g} km, terrain "
           f"{scenario.grid_shape[1]} x {scenario.grid_shape[0]} nodes")
     print(f"straight S->T line, n = {args.n} waypoints, "
           f"segment_samples = {problem.segment_samples}:")
     print(format_terms(problem, terms, total))
-    a = uah_jax.assess(problem, E)
+    a = assess(problem, E)
     verdict = "safe and flyable" if bool(a.success) else "NOT safe"
     print(f"assessment: {verdict} (feasible: {bool(a.feasible)}, clear of every R_max: "
           f"{bool(a.clear)}; yaw/pitch/collision violations: {int(a.yaw_violations)}/"
@@ -77,7 +79,7 @@ def run(args) -> int:
                                         hits[len(hits) - nz:])):
         print(f"  zone {z.name or i!s:<4} ({z.kind}): closest approach {gap:+.1f} km from "
               f"its margin, {int(n)} points inside")
-    waypoints = np.asarray(uah_jax.decode(problem, E))
+    waypoints = np.asarray(decode(problem, E))
     fig = plot_scenario(scenario, paths=[waypoints], labels=["straight S→T line"])
     path = write_png(fig, os.path.join(args.out, f"{scenario.name}_show.png"))
     print(f"wrote {path}")

@@ -11,7 +11,6 @@ Colours and layouts are shared (``THREAT_COLOURS``, :func:`finish_map_axes`).
 :func:`compact_figures` makes a Jupyter notebook store its figures as palette PNGs.
 """
 
-from uah_jax.plot._style import THREAT_COLOURS, finish_map_axes
 from uah_jax.plot.forecast import (
     forecast_figures,
     plot_diffusion_sequence,
@@ -22,6 +21,7 @@ from uah_jax.plot.forecast import (
 )
 from uah_jax.plot.notebook import compact_figures
 from uah_jax.plot.scenario import plot_scenario
+from uah_jax.plot.style import THREAT_COLOURS, finish_map_axes
 
 __all__ = ["plot_scenario", "plot_diffusion_sequence", "plot_zone_boundaries",
            "plot_particle_tracks", "plot_distance_fields", "plot_forecast_sweep",

@@ -22,7 +22,7 @@ import os
 
 import numpy as np
 
-from uah_jax.plot._style import (
+from uah_jax.plot.style import (
     THREAT_CYCLE,
     draw_relief,
     finish_map_axes,

@@ -19,7 +19,7 @@ import os
 
 import numpy as np
 
-from uah_jax.plot._style import (
+from uah_jax.plot.style import (
     draw_relief,
     finish_map_axes,
     ground_height,

@@ -11,6 +11,8 @@ from __future__ import annotations
 
 import io
 
+from uah_jax._checks import check_int
+
 __all__ = ["figure_png", "compact_figures"]
 
 
@@ -19,8 +21,8 @@ def figure_png(fig, *, dpi: float = 90, colors: int = 256) -> bytes:
 
     The figure is drawn with matplotlib's Agg renderer at ``dpi`` with a tight bounding
     box (as IPython's inline backend does), composited over white, and quantised with
-    Pillow's fast octree (on the library's maps about 7x faster than median cut, with a
-    smaller file and a smaller colour error).
+    Pillow's fast octree (on the library's maps, with their few flat colours, faster than
+    median cut, with a smaller file and a smaller colour error).
 
     Args:
         fig: a matplotlib ``Figure``.
@@ -35,8 +37,7 @@ def figure_png(fig, *, dpi: float = 90, colors: int = 256) -> bytes:
     """
     from PIL import Image
 
-    if isinstance(colors, bool) or not isinstance(colors, int) or not 2 <= colors <= 256:
-        raise ValueError(f"`colors` (={colors!r}) must be an integer in 2..256")
+    check_int("colors", colors, 2, 256)
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=dpi, bbox_inches="tight")
     buf.seek(0)
@@ -70,8 +71,7 @@ def compact_figures(dpi: float = 90, colors: int = 256, shell=None) -> bool:
     """
     from matplotlib.figure import Figure
 
-    if isinstance(colors, bool) or not isinstance(colors, int) or not 2 <= colors <= 256:
-        raise ValueError(f"`colors` (={colors!r}) must be an integer in 2..256")
+    check_int("colors", colors, 2, 256)
     if shell is None:
         try:
             from IPython import get_ipython

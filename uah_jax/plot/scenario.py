@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from uah_jax.plot._style import (
+from uah_jax.plot.style import (
     PATH_COLOURS,
     THREAT_COLOURS,
     draw_terrain,

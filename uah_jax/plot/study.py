@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from uah_jax.plot._style import THREAT_CYCLE, pyplot
+from uah_jax.plot.style import THREAT_CYCLE, pyplot
 
 __all__ = ["plot_convergence", "plot_finals", "plot_success", "plot_best_paths", "plot_sweeps"]
 

@@ -92,11 +92,11 @@ def available(name: str, problem) -> str | None:
     if name in _registry():
         return None
     if name == "planner":
-        import uah_jax
-
         if not problem.is_path:
             return "the planner plans paths only"
-        if not hasattr(uah_jax, "plan_paths"):
+        try:
+            from uah_jax.plan.planner import plan_paths  # noqa: F401
+        except ImportError:
             return "uah_jax.plan_paths is not available in this version"
         return None
     if name.startswith("evosax-"):
@@ -204,10 +204,10 @@ def _run_planner(problem, keys, evals, devices=None) -> Batch:
     """:func:`uah_jax.plan_paths` at ``max_evals=evals``. Its history is per colony
     iteration; the curve spreads it evenly over the evaluations spent (an approximation
     of the x axis: every iteration of a colony costs about the same)."""
-    import uah_jax
     from uah_jax.optim import converged_at
+    from uah_jax.plan.planner import plan_paths
 
-    fn = functools.partial(uah_jax.plan_paths, keys, problem.problem, max_evals=int(evals),
+    fn = functools.partial(plan_paths, keys, problem.problem, max_evals=int(evals),
                            devices=devices)
     r, sec, comp = _timed(fn)
     hist = np.asarray(r.history, np.float64)

@@ -82,12 +82,15 @@ def get_problem(name: str, *, n_waypoints: int = 20, dim: int = 30,
     import jax
     import jax.numpy as jnp
 
-    import uah_jax
-    from uah_jax import testfns
+    from uah_jax import scenarios, testfns
+    from uah_jax._checks import check_int
+    from uah_jax.cost.problem import make_problem
+    from uah_jax.cost.terms import path_objective, smooth_path_objective
+    from uah_jax.scenario import Scenario
+    from uah_jax.threats.forecast.api import forecast
 
     if name in FUNCTION_PROBLEMS:
-        if isinstance(dim, bool) or not isinstance(dim, int) or dim < 2:
-            raise ValueError(f"`dim` (={dim!r}) must be an integer >= 2")
+        check_int("dim", dim, 2)
         lo, hi = testfns.box(name, dim)
         shift = testfns.default_shift(name, dim) if shifted else (
             jnp.ones(dim) if name == "rosenbrock" else jnp.zeros(dim))
@@ -97,21 +100,21 @@ def get_problem(name: str, *, n_waypoints: int = 20, dim: int = 30,
                             None, optimum=0.0)
     if name in MAP_PROBLEMS or name.endswith(".json"):
         base = name.removesuffix("-forecast")
-        if base in uah_jax.scenarios.PRESETS:
-            scenario = uah_jax.scenarios.get(base)
+        if base in scenarios.PRESETS:
+            scenario = scenarios.get(base)
         elif name.endswith(".json"):
             if not os.path.exists(name):
                 raise ValueError(f"problem file {name!r} not found")
-            scenario = uah_jax.Scenario.from_json(name)
+            scenario = Scenario.from_json(name)
         else:  # pragma: no cover - MAP_PROBLEMS only holds preset bases
             raise ValueError(f"unknown map {base!r}")
         field = None
         if name.endswith("-forecast"):
-            field = uah_jax.forecast(jax.random.key(0), scenario).field()
-        problem = uah_jax.make_problem(scenario, field=field, n_waypoints=n_waypoints)
+            field = forecast(jax.random.key(0), scenario).field()
+        problem = make_problem(scenario, field=field, n_waypoints=n_waypoints)
         label = Path(name).stem if name.endswith(".json") else name
-        return StudyProblem(label, uah_jax.path_objective, problem.lower, problem.upper,
-                            problem, uah_jax.smooth_path_objective, problem, scenario)
+        return StudyProblem(label, path_objective, problem.lower, problem.upper,
+                            problem, smooth_path_objective, problem, scenario)
     known = list(DEFAULT_PROBLEMS) + ["<scenario>.json"]
     raise ValueError(f"unknown problem {name!r}; known: {known}")
 

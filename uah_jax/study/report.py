@@ -158,7 +158,7 @@ def write_tables(result, *, machine_info: dict, settings: dict) -> list[Path]:
 def write_pictures(result) -> list[Path]:
     """Writes the study's pictures (:mod:`uah_jax.plot.study`) as PNGs."""
     from uah_jax.plot import study as pics
-    from uah_jax.plot._style import pyplot, save_figure
+    from uah_jax.plot.style import pyplot, save_figure
 
     out = Path(result.out)
     files = []
@@ -186,9 +186,9 @@ def write_pictures(result) -> list[Path]:
             continue
         import jax
 
-        import uah_jax
+        from uah_jax.cost.problem import decode
 
-        best = {a: np.asarray(uah_jax.decode(sp.problem, jax.numpy.asarray(
+        best = {a: np.asarray(decode(sp.problem, jax.numpy.asarray(
             arr["best_x"][int(np.argmin(arr["final"]))]))) for a, arr in cells.items()}
         fig = pics.plot_best_paths(sp.scenario, best, title=f"{problem}: best path of each "
                                                               "algorithm")
