@@ -98,8 +98,9 @@ def test_real_dem_scenario_json_round_trip(tmp_path):
     assert back == s and back.geo == s.geo
     np.testing.assert_array_equal(back.heights(), s.heights())
     np.testing.assert_array_equal(s.heights(), read_geotiff(DEM).heights.astype(np.float32))
+    wrong = s.replace(cell_km=0.01, bounds=(0, 10.44, 0, 8.78, 0, 800))  # no read yet
     with pytest.raises(ValueError, match="pixel size"):
-        s.replace(cell_km=0.01, bounds=(0, 10.44, 0, 8.78, 0, 800))
+        wrong.heights()
     with pytest.raises(ValueError, match="x_min = y_min = 0"):
         s.replace(bounds=(1, 6.22, 0, 4.39, 0, 800), start=(1.3, 2, 250))
 
@@ -187,10 +188,11 @@ def test_generated_geotiff_nodata_nearest_fill_and_warning(tmp_path):
         read_geotiff(path, nodata="error")
     # Through the scenario: warned when loaded, heights filled.
     spec = TerrainSpec.from_geotiff(path)
+    s = Scenario("t", bounds=(0, 0.08, 0, 0.05, 0, 500), start=(0, 0, 200),
+                 target=(0.08, 0.05, 200), cell_km=0.01, terrain=spec)
     with pytest.warns(UserWarning, match="nodata"):
-        s = Scenario("t", bounds=(0, 0.08, 0, 0.05, 0, 500), start=(0, 0, 200),
-                     target=(0.08, 0.05, 200), cell_km=0.01, terrain=spec)
-    np.testing.assert_array_equal(s.heights(), r.heights.astype(np.float32))
+        h = s.heights()
+    np.testing.assert_array_equal(h, r.heights.astype(np.float32))
 
 
 def test_generated_geotiff_all_nodata_is_an_error(tmp_path):

@@ -93,8 +93,20 @@ def test_parameter_validation(cls, kw, match):
 def test_terrain_shape_inconsistent_with_bounds(tmp_path):
     path = tmp_path / "dem.npy"
     np.save(path, np.zeros((10, 20), np.float32))
+    s = _base(terrain=TerrainSpec.from_file(path))  # building reads no file
     with pytest.raises(ValueError, match=r"has shape \(10, 20\) .* imply \(51, 101\)"):
-        _base(terrain=TerrainSpec.from_file(path))
+        s.heights()  # read and checked on first use
+    with pytest.raises(ValueError, match=r"has shape \(10, 20\) .* imply \(51, 101\)"):
+        s.terrain_model()
+
+
+def test_building_a_scenario_reads_no_dem(tmp_path):
+    s = _base(terrain=TerrainSpec.from_file(tmp_path / "later.npy"))
+    with pytest.raises(FileNotFoundError, match="DEM file not found"):
+        s.heights()
+    dem = np.random.default_rng(1).uniform(0, 100, size=s.grid_shape).astype(np.float32)
+    np.save(tmp_path / "later.npy", dem)
+    np.testing.assert_array_equal(s.heights(), dem)  # written after the scenario was built
 
 
 def test_bad_json_messages(tmp_path):

@@ -4,7 +4,9 @@ A :class:`Scenario` is plain frozen Python data (hashable, never traced): the ma
 start and target, the terrain *spec* (how to build or load the height map), the ground
 threats, the helicopter's parameters, the cost constants and the threat-motion
 parameters of Table 3. Everything is checked when the object is built, with an error
-that names the field and shows the bad value. :meth:`Scenario.to_json` and
+that names the field and shows the bad value; building one does no I/O, so a DEM file is
+read, and checked against the bounds, when its heights are first asked for
+(:meth:`Scenario.heights`, cached). :meth:`Scenario.to_json` and
 :meth:`Scenario.from_json` round-trip exactly (no pickle, no eval).
 
 Units (docs/model.md §1): x, y in km; z in m; speeds in km/h; angles in degrees at this boundary.
@@ -23,6 +25,7 @@ from typing import Any
 import numpy as np
 
 from uah_jax import terrain as _terrain
+from uah_jax._io import atomic_write, to_jsonable
 from uah_jax.geo.georef import Geo
 from uah_jax.geo.rings import check_multipolygon
 
@@ -376,7 +379,7 @@ def _heights(spec: TerrainSpec, shape: tuple[int, int], extent: tuple[float, flo
     if spec.kind == "generated":
         h = _terrain.generate(spec.style, spec.seed, shape, extent)
     elif spec.georeferenced:
-        r = _georaster(spec.path, spec.nodata, None if spec.geo is None else spec.geo.crs)
+        r = _geotiff(spec)
         h = (r.heights * float(spec.z_scale) + float(spec.z_offset)).astype(np.float32)
     else:
         h = _terrain.load_heights(spec.path, spec.z_scale, spec.z_offset, spec.flip_y)
@@ -384,11 +387,10 @@ def _heights(spec: TerrainSpec, shape: tuple[int, int], extent: tuple[float, flo
     return h
 
 
-@functools.lru_cache(maxsize=8)
-def _georaster(path: str, nodata: str, crs: str | None):
-    from uah_jax.geo.geotiff import read_geotiff
+def _geotiff(spec: TerrainSpec):
+    from uah_jax.geo.geotiff import read_geotiff_cached
 
-    return read_geotiff(path, nodata=nodata, crs=crs)
+    return read_geotiff_cached(spec.path, spec.nodata, None if spec.geo is None else spec.geo.crs)
 
 
 @dataclass(frozen=True)
@@ -463,20 +465,13 @@ class Scenario:
                 where = f"zones[{i}]" + (f" ({z.name!r})" if z.name else "")
                 _check(False, where, tuple(float(c) for c in v[np.argmax(out)]),
                        f"has a vertex outside the map x in [{x0}, {x1}], y in [{y0}, {y1}]")
-        shape = self.grid_shape
+        _ = self.grid_shape  # cell_km must divide the map into whole cells
         if self.terrain.georeferenced:
             _check(x0 == 0.0 and y0 == 0.0, "bounds", b,
                    "must start at x_min = y_min = 0 for a GeoTIFF terrain (its south-west "
                    "node is the local origin)")
-            r = _georaster(self.terrain.path, self.terrain.nodata,
-                           None if self.terrain.geo is None else self.terrain.geo.crs)
-            _check(abs(r.cell_km - self.cell_km) <= 1e-9 * r.cell_km, "cell_km", self.cell_km,
-                   f"must equal the GeoTIFF's pixel size ({r.cell_km} km)")
-        if self.terrain.kind == "file":
-            h = _heights(self.terrain, shape, self.extent)
-            _check(tuple(h.shape) == shape, "terrain", self.terrain.path,
-                   f"has shape {tuple(h.shape)} (rows, cols), but the bounds and "
-                   f"`cell_km`={self.cell_km} imply {shape}")
+        # A DEM file is read, and checked against the bounds, on first use (heights()):
+        # building a value does no I/O.
 
     # -- derived -------------------------------------------------------------------------
     @property
@@ -497,8 +492,28 @@ class Scenario:
         return (int(round(ny)) + 1, int(round(nx)) + 1)
 
     def heights(self) -> np.ndarray:
-        """The terrain heights ``[H, W]`` (m) as a read-only NumPy array (cached)."""
-        return _heights(self.terrain, self.grid_shape, self.extent)
+        """The terrain heights ``[H, W]`` (m) as a read-only NumPy array.
+
+        A DEM file is read on the first call (cached for the process, per terrain spec
+        and grid) and checked then against the scenario: its shape must be the grid the
+        bounds and ``cell_km`` imply, a GeoTIFF's pixel size must be ``cell_km``.
+
+        Raises:
+            ValueError: a DEM that does not fit the scenario (the message names the
+                field), or an unreadable one (:func:`uah_jax.terrain.load_heights`,
+                :func:`uah_jax.geo.read_geotiff`). FileNotFoundError: a missing DEM.
+        """
+        spec, shape = self.terrain, self.grid_shape
+        if spec.georeferenced:
+            r = _geotiff(spec)
+            _check(abs(r.cell_km - self.cell_km) <= 1e-9 * r.cell_km, "cell_km", self.cell_km,
+                   f"must equal the GeoTIFF's pixel size ({r.cell_km} km)")
+        h = _heights(spec, shape, self.extent)
+        if spec.kind == "file":
+            _check(tuple(h.shape) == shape, "terrain", spec.path,
+                   f"has shape {tuple(h.shape)} (rows, cols), but the bounds and "
+                   f"`cell_km`={self.cell_km} imply {shape}")
+        return h
 
     def terrain_model(self) -> _terrain.Terrain:
         """The :class:`~uah_jax.Terrain` pytree of this scenario."""
@@ -520,13 +535,13 @@ class Scenario:
 
     # -- JSON ----------------------------------------------------------------------------
     def to_dict(self) -> dict[str, Any]:
-        return _to_jsonable(self)
+        """The scenario as plain JSON values (what :meth:`to_json` writes)."""
+        return to_jsonable(self)
 
     def to_json(self, path) -> None:
-        """Writes the scenario as JSON (floats written with ``repr``: exact round trip)."""
-        with open(path, "w", encoding="utf-8") as fh:
-            json.dump(self.to_dict(), fh, indent=2)
-            fh.write("\n")
+        """Writes the scenario as JSON (floats written with ``repr``: exact round trip),
+        atomically (:func:`uah_jax._io.atomic_write`)."""
+        atomic_write(path, json.dumps(self.to_dict(), indent=2) + "\n")
 
     @classmethod
     def from_dict(cls, data: dict, base_dir: str | None = None) -> Scenario:
@@ -582,11 +597,4 @@ def _fields_of(cls, data, where: str) -> dict:
         return {k: v for k, v in data.items() if k not in _NESTED}
     return dict(data)
 
-
-def _to_jsonable(obj):
-    if dataclasses.is_dataclass(obj):
-        return {f.name: _to_jsonable(getattr(obj, f.name)) for f in dataclasses.fields(obj)}
-    if isinstance(obj, (tuple, list)):
-        return [_to_jsonable(v) for v in obj]
-    return obj
 

@@ -53,12 +53,12 @@ def geo_scenario(dem, geojson=None, *, start, target, name: str | None = None,
         ...                  target=(-10.52, 105.65))
         >>> s.to_json("mission.json")  # then: uah-jax export mission.json --out m.plan
     """
+    from uah_jax.geo.geotiff import read_geotiff_cached
     from uah_jax.scenario import Scenario, TerrainSpec, UAHParams
-    from uah_jax.scenario import _georaster as georaster
     from uah_jax.terrain import Terrain
 
     spec = TerrainSpec.from_geotiff(dem, nodata=nodata)
-    r = georaster(spec.path, spec.nodata, spec.geo.crs)
+    r = read_geotiff_cached(spec.path, spec.nodata, spec.geo.crs)
     terrain = Terrain.from_array(r.heights, r.cell_km)
     h_safe = scenario_options.get("uah", UAHParams()).h_safe
     s = _place(start, spec.geo, terrain, h_safe, "start")

@@ -31,6 +31,7 @@ References:
 
 from __future__ import annotations
 
+import functools
 import logging
 import math
 import os
@@ -42,7 +43,7 @@ import numpy as np
 from uah_jax.geo._deps import require
 from uah_jax.geo.georef import Geo, check_projected
 
-__all__ = ["GeoRaster", "read_geotiff", "NODATA_RULES"]
+__all__ = ["GeoRaster", "read_geotiff", "read_geotiff_cached", "NODATA_RULES"]
 
 #: What to do with nodata nodes: fill with the nearest valid height, or refuse the file.
 NODATA_RULES = ("nearest", "error")
@@ -288,3 +289,16 @@ def read_geotiff(path, *, nodata: str = "nearest", crs: str | None = None) -> Ge
     geo = Geo(crs, float(east[0]), float(north[0]))
     return GeoRaster(np.ascontiguousarray(values), abs(a) / 1000.0, geo, (a, b, c, d, e, f),
                      (flip_rows, flip_cols), nd, n_bad)
+
+
+@functools.lru_cache(maxsize=8)
+def read_geotiff_cached(path: str, nodata: str = "nearest", crs: str | None = None) -> GeoRaster:
+    """:func:`read_geotiff`, read once per process for each ``(path, nodata, crs)``.
+
+    A scenario on a GeoTIFF reads its DEM for the heights and again for the checks
+    against its bounds (and :func:`uah_jax.geo.geo_scenario` for the start and target
+    heights); the file is parsed once. Give ``path`` absolute (as
+    :class:`~uah_jax.TerrainSpec` stores it), so one file has one entry. The nodata
+    warning comes with the first read only.
+    """
+    return read_geotiff(path, nodata=nodata, crs=crs)
