@@ -215,8 +215,8 @@ def test_save_load_round_trip_with_zones(straight, tmp_path):
 
 def test_pictures_draw_the_zone_outlines(straight):
     pytest.importorskip("matplotlib")
-    from uah_jax.plot.style import pyplot
     from uah_jax.plot.mission import plot_mission_3d, plot_replanning
+    from uah_jax.plot.style import pyplot
 
     m = straight["replan"]
     heights = np.asarray(ZONED.heights())

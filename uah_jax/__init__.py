@@ -37,10 +37,10 @@ from uah_jax.threats import (
     StackedField,
     StaticField,
     ThreatField,
-    forecast,
     scenario_field,
     static_field,
 )
+from uah_jax.threats.forecast import forecast
 
 __version__ = "0.1.0"
 
