@@ -1,4 +1,9 @@
-"""Shared fixtures: fixed-seed keys and strict numerics for the whole suite.
+"""Shared fixtures: fixed-seed keys, the presets, and strict numerics for the whole suite.
+
+``tests/`` mirrors the package (``tests/threats/``, ``tests/mission/``, ...); the presets
+(``map1``, ``map2``, ``presets``) are built once per test process and shared by every
+folder (a Scenario is immutable), and ``reference.py`` (independent NumPy references)
+is importable from every test file because this folder is on ``sys.path``.
 
 Compiled programs: the processes of a run that turn the on-disk compilation cache on
 (the command line, in-process or as a subprocess, and the notebook kernels; see
@@ -35,3 +40,25 @@ def pytest_unconfigure(config):
 @pytest.fixture
 def key():
     return jax.random.key(0)
+
+
+@pytest.fixture(scope="session")
+def map1():
+    """The paper's Map 1 preset (``uah_jax.scenarios.map1()``)."""
+    import uah_jax
+
+    return uah_jax.scenarios.map1()
+
+
+@pytest.fixture(scope="session")
+def map2():
+    """The paper's Map 2 preset (``uah_jax.scenarios.map2()``)."""
+    import uah_jax
+
+    return uah_jax.scenarios.map2()
+
+
+@pytest.fixture(scope="session")
+def presets(map1, map2):
+    """Both presets by name."""
+    return {"map1": map1, "map2": map2}

@@ -47,9 +47,9 @@ class Mutation:
 
 
 M = Mutation
-_COST = ("tests/test_cost.py",)
-_MOVES = ("tests/test_optim_moves.py",)
-_MOTION = ("tests/test_motion_steps.py", "tests/test_motion.py")
+_COST = ("tests/cost/test_cost.py",)
+_MOVES = ("tests/optim/test_optim_moves.py",)
+_MOTION = ("tests/threats/test_motion_steps.py", "tests/threats/test_motion.py")
 
 MUTATIONS: tuple[Mutation, ...] = (
     # --- cost (eqs. 19-37) ---------------------------------------------------------
@@ -104,27 +104,27 @@ MUTATIONS: tuple[Mutation, ...] = (
     M("forecast-t-frozen", "uah_jax/threats/forecast/stages.py",
       "t = t0 + s.astype(jnp.float32) * params.dt[0]",
       "t = t0 + 0.0 * s.astype(jnp.float32) * params.dt[0]",
-      ("tests/test_forecast_tracks.py",),
+      ("tests/threats/test_forecast_tracks.py",),
       "eq. 16: every simulated step sees t = t0"),
     M("kernel-manhattan", "uah_jax/threats/diffusion.py",
       "return xp.hypot(i[:, None], i[None, :]) * cell_km",
       "return (xp.abs(i[:, None]) + xp.abs(i[None, :])) * cell_km",
-      ("tests/test_forecast_kernels.py", "tests/test_forecast_params.py"),
+      ("tests/threats/test_forecast_kernels.py", "tests/threats/test_forecast_params.py"),
       "eq. 18: diagonal step length |i| + |j| instead of sqrt(i^2 + j^2)"),
     M("kernel-normalised-by-max", "uah_jax/threats/diffusion.py",
       "g = g / jnp.sum(g, axis=(-2, -1), keepdims=True)",
       "g = g / jnp.max(g, axis=(-2, -1), keepdims=True)",
-      ("tests/test_forecast_kernels.py", "tests/test_forecast_params.py"),
+      ("tests/threats/test_forecast_kernels.py", "tests/threats/test_forecast_params.py"),
       "eq. 17: per-slice kernel scaled to peak 1 instead of sum 1"),
     M("distance-exact-off-by-one", "uah_jax/threats/distance.py",
       "exact = (r1 < r0) | ((r0 >= a) & (r1 < a + win))",
       "exact = (r1 < r0) | ((r0 >= a) & (r1 <= a + win))",
-      ("tests/test_distance.py",),
+      ("tests/threats/test_distance.py",),
       "windowed distance transform: exactness flag off by one row"),
     M("zone-table-exact-off-by-one", "uah_jax/threats/distance.py",
       "exact = (zr1 < zr0) | ((zr0 >= a) & (zr1 < a + wr))",
       "exact = (zr1 < zr0) | ((zr0 >= a) & (zr1 <= a + wr))",
-      ("tests/test_distance.py",),
+      ("tests/threats/test_distance.py",),
       "forecast distance table: exactness flag off by one row"),
     # --- optimisers (eqs. 38-49) ----------------------------------------------------
     M("abc-k-may-equal-i", "uah_jax/optim/abc.py",
@@ -154,17 +154,17 @@ MUTATIONS: tuple[Mutation, ...] = (
     M("assess-clear-waypoints-only", "uah_jax/plan/_assess.py",
       "clear = ~jnp.any(inside)",
       "clear = ~jnp.any(inside[:, :problem.n_waypoints])",
-      ("tests/test_assess_segments.py", "tests/test_assess.py"),
+      ("tests/plan/test_assess_segments.py", "tests/plan/test_assess.py"),
       "assess: 'clear' ignores the points inside segments"),
     M("encoding-harmonics-from-0", "uah_jax/plan/encodings.py",
       "np.sin(np.pi * np.arange(1, H + 1)[:, None] * s[None, :])",
-      "np.sin(np.pi * np.arange(0, H)[:, None] * s[None, :])", ("tests/test_plan.py",),
+      "np.sin(np.pi * np.arange(0, H)[:, None] * s[None, :])", ("tests/plan/test_plan.py",),
       "sine encoding: harmonics h = 0..H-1 (h = 0 is a dead coefficient)"),
     # --- replanning driver ----------------------------------------------------------
     M("warning-inside-the-zone-only", "uah_jax/mission/driver.py",
       "conflict = (m_new <= 0.0) & valid[None, :]",
       "conflict = (m_new <= -1.0) & valid[None, :]",
-      ("tests/test_mission.py",),
+      ("tests/mission/test_mission.py",),
       "warning check: the rest of the plan warns only 1 km inside R_max"),
 )
 

@@ -14,6 +14,7 @@ from types import SimpleNamespace
 import jax
 import numpy as np
 import pytest
+from helpers import no_jax
 from matplotlib.colors import LogNorm
 
 import uah_jax
@@ -36,11 +37,6 @@ EXTENT = (0.0, 40.0, 0.0, 30.0)  # 41 x 31 nodes at 1 km
 def _close_figures():
     yield
     pyplot().close("all")
-
-
-def no_jax():
-    """Fails on any host-to-device copy, i.e. on any JAX computation on NumPy data."""
-    return jax.transfer_guard_host_to_device("disallow")
 
 
 @pytest.fixture(scope="module")

@@ -23,7 +23,7 @@ from uah_jax.scenario import Scenario, TerrainSpec
 tifffile = pytest.importorskip("tifffile")
 pyproj = pytest.importorskip("pyproj")
 
-DATA = Path(__file__).parents[2] / "shared" / "data"
+DATA = Path(__file__).resolve().parents[3] / "shared" / "data"
 DEM = DATA / "spso_christmas_terrain.tif"
 needs_dem = pytest.mark.skipif(not DEM.exists(), reason=f"real DEM not found at {DEM}")
 

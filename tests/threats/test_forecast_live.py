@@ -15,11 +15,6 @@ OPTS = dict(particles=48, obs_sigma_km=0.5)
 
 
 @pytest.fixture(scope="module")
-def map1():
-    return uah_jax.scenarios.map1()
-
-
-@pytest.fixture(scope="module")
 def full(map1):
     return uah_jax.threats.forecast_zones(jax.random.key(4), map1, t0=0.1, horizon_h=0.6, **OPTS)
 

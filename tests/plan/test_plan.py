@@ -26,8 +26,8 @@ def corridor():
 
 
 @pytest.fixture(scope="module")
-def map1():
-    return uah_jax.make_problem(uah_jax.scenarios.map1(), n_waypoints=N, segment_samples=M)
+def map1_problem(map1):
+    return uah_jax.make_problem(map1, n_waypoints=N, segment_samples=M)
 
 
 def test_clear_on_every_seed(corridor):
@@ -74,55 +74,55 @@ def test_counts_with_every_stage(corridor):
     assert r.history.ndim == 1 and bool(jnp.all(jnp.diff(r.history) <= 0))
 
 
-def test_options_off_is_the_papers_search(map1):
+def test_options_off_is_the_papers_search(map1_problem):
     """Identity encoding (eq. 1's E, whole box) + abc, limit 5, the paper's sampled
     reading (whole_path=False): the planner runs exactly optim.solve on path_objective,
     from the first of its split keys."""
     key = jax.random.key(7)
-    r = plan_path(key, map1, algorithm="abc", encoding=Encoding(0, "absolute"), limit=5,
+    r = plan_path(key, map1_problem, algorithm="abc", encoding=Encoding(0, "absolute"), limit=5,
                   whole_path=False, **SMALL)
     k_glob, _ = jax.random.split(key)
     ref = optim.solve("abc", jax.random.split(k_glob, 1)[0], uah_jax.path_objective,
-                      map1.lower, map1.upper, data=map1, limit=5, **SMALL)
+                      map1_problem.lower, map1_problem.upper, data=map1_problem, limit=5, **SMALL)
     np.testing.assert_allclose(np.asarray(r.E), np.asarray(ref.best_x), rtol=1e-6)
     assert int(r.n_evals) == int(ref.n_evals)
 
 
-def test_encodings(map1):
-    n = map1.n_waypoints
-    ident = encode(map1, Encoding(0, "absolute"))
-    E = 0.5 * (map1.lower + map1.upper) + 10.0
+def test_encodings(map1_problem):
+    n = map1_problem.n_waypoints
+    ident = encode(map1_problem, Encoding(0, "absolute"))
+    E = 0.5 * (map1_problem.lower + map1_problem.upper) + 10.0
     np.testing.assert_allclose(np.asarray(decode_theta(E, ident)), np.asarray(E))
-    sine = encode(map1, Encoding(4, "absolute"))
+    sine = encode(map1_problem, Encoding(4, "absolute"))
     assert sine.dim == 8
     np.testing.assert_allclose(np.asarray(decode_theta(jnp.zeros(8), sine)),
-                               np.asarray(uah_jax.plan.straight_e(map1)), rtol=1e-6)
-    ter = encode(map1, Encoding(5, "terrain"))
+                               np.asarray(uah_jax.plan.straight_e(map1_problem)), rtol=1e-6)
+    ter = encode(map1_problem, Encoding(5, "terrain"))
     thetas = jax.random.uniform(jax.random.key(0), (64, 5), minval=ter.lower, maxval=ter.upper)
     Es = jax.vmap(decode_theta, in_axes=(0, None))(thetas, ter)
-    a = jax.vmap(uah_jax.assess, in_axes=(None, 0))(map1, Es)
+    a = jax.vmap(uah_jax.assess, in_axes=(None, 0))(map1_problem, Es)
     # The terrain rule never collides at the cost's points; between them only the end
     # segments are held to the whole path, and lift_path repairs the rest exactly.
     assert float(jnp.sum(a.terms.g3)) == 0.0
     assert bool(jnp.all(a.clearance[:, [0, -1]] >= -1e-2))
-    lifted = jax.vmap(uah_jax.plan.lift_path, in_axes=(None, 0))(map1, Es)
-    assert int(jnp.sum(uah_jax.assess_many(map1, lifted).collisions)) == 0
-    assert bool(jnp.all(Es[:, n:] <= map1.upper[None, n:]))
-    local = encode(map1, Encoding(0, "terrain", 0.01), base=Es[0])
+    lifted = jax.vmap(uah_jax.plan.lift_path, in_axes=(None, 0))(map1_problem, Es)
+    assert int(jnp.sum(uah_jax.assess_many(map1_problem, lifted).collisions)) == 0
+    assert bool(jnp.all(Es[:, n:] <= map1_problem.upper[None, n:]))
+    local = encode(map1_problem, Encoding(0, "terrain", 0.01), base=Es[0])
     np.testing.assert_allclose(np.asarray(decode_theta(jnp.zeros(n), local)),
                                np.asarray(Es[0]), rtol=1e-6)
     # The objective is J plus w2 cv per segment inside a threat's R_max between samples
     # (assess counts those segments) and nothing for the end segments here (they clear).
     f = jax.vmap(encoded_objective, in_axes=(0, None))(thetas, ter)
-    cv = np.asarray(map1.cv)[np.asarray(map1.field.kind)]
-    extra = float(map1.weights[1]) * (np.asarray(a.intrusions) * cv[None, :]).sum(axis=1)
+    cv = np.asarray(map1_problem.cv)[np.asarray(map1_problem.field.kind)]
+    extra = float(map1_problem.weights[1]) * (np.asarray(a.intrusions) * cv[None, :]).sum(axis=1)
     assert extra.max() > 0  # some random paths do clip a zone
     np.testing.assert_allclose(np.asarray(f), np.asarray(a.cost) + extra, rtol=1e-6)
-    plain = encode(map1, Encoding(5, "terrain"), whole_path=False)
+    plain = encode(map1_problem, Encoding(5, "terrain"), whole_path=False)
     f0 = jax.vmap(encoded_objective, in_axes=(0, None))(thetas, plain)
     E0 = jax.vmap(decode_theta, in_axes=(0, None))(thetas, plain)
-    np.testing.assert_allclose(np.asarray(f0), np.asarray(uah_jax.assess_many(map1, E0).cost),
-                               rtol=1e-6)
+    np.testing.assert_allclose(np.asarray(f0),
+                               np.asarray(uah_jax.assess_many(map1_problem, E0).cost), rtol=1e-6)
 
 
 def test_bad_options(corridor):

@@ -14,7 +14,7 @@ from uah_jax.threats.diffusion import diffusion_kernel, slice_kernels
 from uah_jax.threats.forecast import stages
 from uah_jax.threats.slots import threat_slots
 
-HERE = os.path.dirname(__file__)
+HERE = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))  # tests/
 
 
 def flat(threats=(), size=60.0, cell=1.0):

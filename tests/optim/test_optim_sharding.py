@@ -1,11 +1,9 @@
 """Sharded ``solve_many`` on forced host devices (run in a subprocess: XLA_FLAGS must be
 set before JAX is imported)."""
 
-import json
-import os
-import subprocess
-import sys
 import textwrap
+
+from helpers import run_with_cpu_devices
 
 SCRIPT = textwrap.dedent(
     """
@@ -37,14 +35,7 @@ SCRIPT = textwrap.dedent(
 
 
 def test_sharded_solve_many_matches_unsharded():
-    env = dict(os.environ)
-    env["XLA_FLAGS"] = (env.get("XLA_FLAGS", "") + " --xla_force_host_platform_device_count=2")
-    env["JAX_PLATFORMS"] = "cpu"
-    proc = subprocess.run([sys.executable, "-c", SCRIPT], env=env, capture_output=True,
-                          text=True, timeout=300)
-    assert proc.returncode == 0, proc.stderr[-3000:]
-    line = next(ln for ln in proc.stdout.splitlines() if ln.startswith("RESULT"))
-    out = json.loads(line[len("RESULT"):])
+    out = run_with_cpu_devices(SCRIPT)
     for n in ("5",):
         r = out[n]
         assert r["shapes"] == [[int(n), 4], [int(n), 10], [int(n), 10]]

@@ -1,15 +1,12 @@
 """The replanning driver: flight, warnings, replans, record, exposure, worlds."""
 
 import jax
-import jax.numpy as jnp
 import numpy as np
 import pytest
-from jax import lax
+from helpers import jittered_line_planner
 
-import uah_jax
 from uah_jax.mission import (
     Mission,
-    PlanOutcome,
     evaluate_plans,
     exposure,
     fly,
@@ -45,18 +42,7 @@ CROSS = tiny((Threat("gun", 40.0, 16.0, heading_deg=90, speed_kmh=60.0, radius_k
 TRACES = {"n": 0}
 
 
-def _near_straight(key, problem):
-    """A cheap planner: the best of 48 jitters of the straight line (counts its traces)."""
-    TRACES["n"] += 1
-    n = problem.n_waypoints
-    line = uah_jax.straight_line(problem)
-    scale = jnp.concatenate([jnp.full(n, 0.5), jnp.full(n, 5.0)])
-    x = jnp.clip(line[None] + scale[None] * jax.random.normal(key, (48, 2 * n)),
-                 problem.lower[None], problem.upper[None])
-    f = jax.vmap(lambda e: uah_jax.path_cost(problem, e))(x)
-    return PlanOutcome(x[jnp.argmin(f)], lax.cummin(f), jnp.int32(1), jnp.int32(48))
-
-
+_near_straight = jittered_line_planner(TRACES)
 near_straight = jax.jit(_near_straight)
 SMALL_ABC = optim_planner("cts-abc-anchored", colony_size=20, max_iter=40)
 

@@ -18,7 +18,7 @@ from uah_jax.threats import PolygonField, StackedField, polygon_field, scenario_
 shapely = pytest.importorskip("shapely")
 pytest.importorskip("pyproj")
 
-DEM = Path(__file__).parents[2] / "shared" / "data" / "spso_christmas_terrain.tif"
+DEM = Path(__file__).resolve().parents[3] / "shared" / "data" / "spso_christmas_terrain.tif"
 
 GEO = Geo.local(-33.86, 151.21, at_km=(50.0, 50.0))
 

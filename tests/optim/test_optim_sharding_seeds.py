@@ -1,11 +1,9 @@
 """Sharded ``solve_many`` against an unsharded ``solve`` of each seed on its own (forced
 host devices, in a subprocess: XLA_FLAGS must be set before JAX is imported)."""
 
-import json
-import os
-import subprocess
-import sys
 import textwrap
+
+from helpers import run_with_cpu_devices
 
 SCRIPT = textwrap.dedent(
     """
@@ -35,14 +33,7 @@ SCRIPT = textwrap.dedent(
 
 def test_sharded_solve_many_equals_each_seed_solved_alone():
     """Catches sharding that mixes seeds up, drops or duplicates padding, or reorders keys."""
-    env = dict(os.environ)
-    env["XLA_FLAGS"] = (env.get("XLA_FLAGS", "") + " --xla_force_host_platform_device_count=2")
-    env["JAX_PLATFORMS"] = "cpu"
-    proc = subprocess.run([sys.executable, "-c", SCRIPT], env=env, capture_output=True,
-                          text=True, timeout=300)
-    assert proc.returncode == 0, proc.stderr[-3000:]
-    line = next(ln for ln in proc.stdout.splitlines() if ln.startswith("RESULT"))
-    out = json.loads(line[len("RESULT"):])
+    out = run_with_cpu_devices(SCRIPT)
     for name, r in out.items():
         assert r["n"] == 3, name
         assert r["evals"], name

@@ -8,9 +8,9 @@ under a transfer guard that fails on any JAX computation on NumPy data.
 import io
 from types import SimpleNamespace
 
-import jax
 import numpy as np
 import pytest
+from helpers import no_jax
 
 from uah_jax.plot import compact_figures, plot_distance_fields, plot_forecast_sweep
 from uah_jax.plot.notebook import figure_png
@@ -25,10 +25,6 @@ EXTENT = (0.0, 40.0, 0.0, 30.0)  # 41 x 31 nodes at 1 km
 def _close_figures():
     yield
     pyplot().close("all")
-
-
-def no_jax():
-    return jax.transfer_guard_host_to_device("disallow")
 
 
 def _distance(k=3, s=5, seed=0):

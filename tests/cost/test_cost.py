@@ -19,11 +19,6 @@ _jit_terms = jax.jit(uah_jax.cost_terms)
 _jit_cost = jax.jit(uah_jax.path_cost)
 
 
-@pytest.fixture(scope="module")
-def presets():
-    return {"map1": uah_jax.scenarios.map1(), "map2": uah_jax.scenarios.map2()}
-
-
 def _random_E(rng, problem, k):
     lo, hi = np.asarray(problem.lower), np.asarray(problem.upper)
     return lo + rng.uniform(size=(k, lo.size)) * (hi - lo)

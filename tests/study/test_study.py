@@ -16,7 +16,7 @@ from scipy import stats as sps
 
 from uah_jax import study
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 TINY = dict(seeds=4, evals=300, n_waypoints=3, dim=4)
 PROBLEMS = ["sphere", "map1"]
 ALGOS = ["abc", "cts-abc"]

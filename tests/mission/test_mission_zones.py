@@ -7,16 +7,14 @@ import subprocess
 import sys
 
 import jax
-import jax.numpy as jnp
 import numpy as np
 import pytest
-from jax import lax
+from helpers import jittered_line_planner
 
 import uah_jax
 from uah_jax.mission import (
     STRATEGIES,
     Mission,
-    PlanOutcome,
     evaluate_plans,
     exposure,
     fly,
@@ -54,16 +52,8 @@ ZONED = Scenario(name="zoned", bounds=(0.0, 60.0, 0.0, 60.0, 0.0, 1000.0),
 TRACES = {"n": 0}
 
 
-def _near_straight(key, problem):
-    """The best of 48 jitters of the straight line (through the box; counts its traces)."""
-    TRACES["n"] += 1
-    n = problem.n_waypoints
-    line = uah_jax.straight_line(problem)
-    scale = jnp.concatenate([jnp.full(n, 0.5), jnp.full(n, 5.0)])
-    x = jnp.clip(line[None] + scale[None] * jax.random.normal(key, (48, 2 * n)),
-                 problem.lower[None], problem.upper[None])
-    f = jax.vmap(lambda e: uah_jax.path_cost(problem, e))(x)
-    return PlanOutcome(x[jnp.argmin(f)], lax.cummin(f), jnp.int32(1), jnp.int32(48))
+# the jittered straight line goes through the box
+_near_straight = jittered_line_planner(TRACES)
 
 
 near_straight = jax.jit(_near_straight)

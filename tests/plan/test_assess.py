@@ -14,8 +14,8 @@ N, M = 12, 3
 
 
 @pytest.fixture(scope="module")
-def scenario():
-    return uah_jax.scenarios.map1()
+def scenario(map1):
+    return map1
 
 
 @pytest.fixture(scope="module")

@@ -195,3 +195,12 @@ def test_show_reports_every_no_fly_zone_after_the_threats(tmp_path, capsys):
     assert zone, out
     assert float(zone.group(1)) == pytest.approx(-2.0, abs=1e-3)  # inside: d_b = 0, minus R
     assert int(zone.group(2)) > 0
+
+
+def test_forecast_command_writes_its_pictures_and_rejects_bad_options(tmp_path, capsys):
+    assert cli.main(["forecast", "map1", "--out", str(tmp_path / "b"), "--particles", "64",
+                     "--horizon", "0.5"]) == 0
+    out = capsys.readouterr().out
+    assert "wrote" in out and "map1_zones.png" in out
+    assert cli.main(["forecast", "map1", "--particles", "0"]) == 2
+    assert "particles" in capsys.readouterr().err

@@ -1,7 +1,8 @@
-"""Forecast pipeline: diffusion, zones, distance transforms, the gridded field and the cost."""
+"""The forecast pipeline end to end: its result, determinism and compilations, the gridded
+field and the cost it feeds, validation, the package's layout. (The stages' own maths:
+``test_diffusion.py``, ``test_zones.py``, ``test_distance.py``.)"""
 
 import dataclasses
-import math
 import warnings
 
 import jax
@@ -9,153 +10,15 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 from scipy import ndimage
-from scipy.signal import convolve2d
 
 import uah_jax
 from uah_jax.scenario import MotionParams, MotionTable, Scenario, TerrainSpec, Threat
-from uah_jax.threats.diffusion import diffuse, diffusion_kernel
-from uah_jax.threats.distance import (
-    distance_transform,
-    distance_transform_full,
-    zone_distance_table,
-)
 from uah_jax.threats.forecast import stages
 from uah_jax.threats.grid_field import FAR_KM
-from uah_jax.threats.zones import no_fly_zones, zone_boundary
-
-# -- distance transform --------------------------------------------------------------
-
-
-@pytest.mark.parametrize("shape", [(1, 1), (5, 7), (31, 17), (3, 40), (64, 64)])
-@pytest.mark.parametrize("density", [0.0, 0.01, 0.2, 1.0])
-def test_distance_transform_matches_scipy(shape, density):
-    rng = np.random.default_rng(hash((shape, density)) % 2**32)
-    mask = rng.random(shape) < density
-    got = np.asarray(distance_transform(mask, 2.0))
-    if not mask.any():
-        assert np.all(np.isinf(got))  # empty zone: nothing to be near
-        return
-    ref = ndimage.distance_transform_edt(~mask) * 2.0
-    np.testing.assert_allclose(got, ref, rtol=1e-6, atol=1e-5)
-
-
-def test_distance_transform_batched_and_windowed():
-    rng = np.random.default_rng(3)
-    masks = np.zeros((4, 40, 30), bool)
-    for m in masks:
-        r0 = rng.integers(0, 30)
-        m[r0:r0 + 10] = rng.random((10, 30)) < 0.05  # rows span <= 10
-    got = distance_transform_full(masks, 1.0, window=12)
-    ref = np.stack([ndimage.distance_transform_edt(~m) if m.any() else np.full(m.shape, np.inf)
-                    for m in masks])
-    assert bool(np.all(np.asarray(got.exact)))
-    np.testing.assert_allclose(np.asarray(got.distance), ref, rtol=1e-6, atol=1e-5)
-    with pytest.raises(ValueError, match="window"):
-        distance_transform(masks, 1.0, window=0)
-
-
-def test_zone_distance_table_matches_scipy_on_full_grid():
-    rng = np.random.default_rng(5)
-    h, w, c, n = 57, 63, 20, 6
-    heights = rng.uniform(0, 900, (h, w)).astype(np.float32)
-    zones = np.zeros((n, c, c), bool)
-    yy, xx = np.mgrid[:c, :c]
-    for z in zones[:-1]:
-        cy, cx, r = rng.integers(6, 14), rng.integers(6, 14), rng.integers(1, 6)
-        z[:] = ((yy - cy) / 1.5) ** 2 + (xx - cx) ** 2 <= r * r
-    origin = np.stack([rng.integers(0, h - c, n), rng.integers(0, w - c, n)], -1)
-    dist, hgt, exact = zone_distance_table(jnp.asarray(zones), jnp.asarray(origin, jnp.int32),
-                                           (h, w), 2.0, heights, rows=16)
-    dist, hgt = np.asarray(dist), np.asarray(hgt)
-    assert bool(np.all(np.asarray(exact)))
-    for i in range(n - 1):
-        full = np.zeros((h, w), bool)
-        full[origin[i, 0]:origin[i, 0] + c, origin[i, 1]:origin[i, 1] + c] = zones[i]
-        ref = ndimage.distance_transform_edt(~full) * 2.0
-        np.testing.assert_allclose(dist[:, :, i], ref, rtol=1e-6, atol=1e-5)
-        # The height is that of *a* nearest zone node (ties may pick another one).
-        zi, zj = np.nonzero(full)
-        for (a, b) in rng.integers(0, [h, w], (25, 2)):
-            d2 = (zi - a) ** 2 + (zj - b) ** 2
-            cand = heights[zi[d2 == d2.min()], zj[d2 == d2.min()]]
-            assert np.min(np.abs(cand - hgt[a, b, i])) <= 0.051
-    assert np.all(np.isinf(dist[:, :, -1]))  # empty crop
-    assert np.all(hgt[:, :, -1] == 0)
-
-
-# -- diffusion ----------------------------------------------------------------------
-
-
-def test_kernel_formula_and_normalisation():
-    raw = diffusion_kernel(1.0, mu=0.0, sigma=2.0, normalize=False)
-    assert raw.shape == (13, 13)
-    assert raw[6, 6] == pytest.approx(1 / (math.sqrt(2 * math.pi) * 2.0), rel=1e-6)
-    assert raw[6, 9] == pytest.approx(math.exp(-9 / 8) / (math.sqrt(2 * math.pi) * 2), rel=1e-6)
-    assert raw[0, 0] == 0.0  # l = 6 sqrt(2) > 3 sigma: truncated
-    k = diffusion_kernel(1.0, mu=1.0, sigma=2.0)
-    assert k.sum() == pytest.approx(1.0, rel=1e-6)
-    assert diffusion_kernel(2.0, sigma=0.0).shape == (1, 1)
-    with pytest.raises(ValueError, match="sigma"):
-        diffusion_kernel(1.0, sigma=-1.0)
-
-
-def test_diffuse_matches_convolve2d_and_keeps_mass():
-    rng = np.random.default_rng(0)
-    x = rng.random((3, 20, 17)).astype(np.float32)
-    k = rng.random((5, 5)).astype(np.float32)
-    got = np.asarray(diffuse(x, k, normalize=False))
-    ref = np.stack([convolve2d(a, k, mode="same") for a in x])
-    np.testing.assert_allclose(got, ref, rtol=1e-5, atol=1e-5)
-    occ = np.zeros((2, 30, 30), np.float32)
-    occ[0, 0, 0] = 1.0  # at the corner: the kernel spills off the map
-    occ[1, 10:12, 14] = 0.5
-    out = np.asarray(diffuse(occ, diffusion_kernel(1.0, sigma=2.0)))
-    assert out.min() >= 0.0
-    np.testing.assert_allclose(out.sum(axis=(1, 2)), 1.0, rtol=1e-5)
-
-
-# -- zones ----------------------------------------------------------------------------
-
-
-@pytest.mark.parametrize("coverage", [0.5, 0.95, 1.0])
-def test_zone_is_minimal_highest_density_region(coverage):
-    rng = np.random.default_rng(int(coverage * 100))
-    p = rng.gamma(0.3, size=(5, 23, 19)).astype(np.float32)
-    p[:, :3] = 0.0
-    p /= p.sum(axis=(1, 2), keepdims=True)
-    zones, tau = no_fly_zones(jnp.asarray(p), coverage)
-    zones = np.asarray(zones)
-    for z, pi in zip(zones, p.astype(np.float64)):
-        mass = pi[z].sum()
-        assert mass >= coverage * pi.sum() - 1e-6
-        assert not np.any(z & (pi == 0))
-        lowest = pi[z].min()
-        assert mass - lowest < coverage * pi.sum() + 1e-6
-        if coverage == 1.0:
-            continue  # float32 sums: cells below the total's resolution may be left out
-        # Same set as a sort-based reference.
-        order = np.sort(pi.ravel())[::-1]
-        k = int(np.searchsorted(np.cumsum(order), coverage * pi.sum() - 1e-7)) + 1
-        assert z.sum() == pytest.approx(k, abs=1)
-
-
-def test_zone_boundary():
-    z = np.zeros((7, 7), bool)
-    z[1:6, 1:6] = True
-    b = np.asarray(zone_boundary(z))
-    assert b.sum() == 16 and not b[3, 3] and b[1, 3]
-    full = np.ones((3, 3), bool)
-    assert np.asarray(zone_boundary(full)).sum() == 8  # map edge counts as outside
-
 
 # -- forecast --------------------------------------------------------------------------
 
 OPTS = dict(particles=64)
-
-
-@pytest.fixture(scope="module")
-def map1():
-    return uah_jax.scenarios.map1()
 
 
 @pytest.fixture(scope="module")
@@ -348,8 +211,8 @@ def test_forecast_defaults_map2():
     np.testing.assert_allclose(prob.sum(axis=(2, 3)), 1.0, rtol=1e-5)
 
 
-def test_forecast_pictures_and_cli(tmp_path, fc1, map1, capsys):
-    from uah_jax.cli import main
+def test_forecast_pictures(tmp_path, fc1, map1):
+    """The three pictures of a forecast (here, where the forecast is already made)."""
     from uah_jax.plot import forecast_figures
 
     paths = forecast_figures(map1, fc1, str(tmp_path / "a"), n_times=3, n_tracks=5)
@@ -357,12 +220,6 @@ def test_forecast_pictures_and_cli(tmp_path, fc1, map1, capsys):
     for p in paths:
         with open(p, "rb") as fh:
             assert fh.read(8) == b"\x89PNG\r\n\x1a\n"
-    assert main(["forecast", "map1", "--out", str(tmp_path / "b"), "--particles", "64",
-                 "--horizon", "0.5"]) == 0
-    out = capsys.readouterr().out
-    assert "wrote" in out and "map1_zones.png" in out
-    assert main(["forecast", "map1", "--particles", "0"]) == 2
-    assert "particles" in capsys.readouterr().err
 
 
 def test_disc_field_approximates_grid_field(fc1, map1, key):

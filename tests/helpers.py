@@ -1,0 +1,51 @@
+"""Helpers shared by several test folders (importable from every test file: this folder
+is on ``sys.path``, see ``conftest.py``)."""
+
+import json
+import os
+import subprocess
+import sys
+
+import jax
+import jax.numpy as jnp
+from jax import lax
+
+
+def jittered_line_planner(traces: dict, jitters: int = 48):
+    """A cheap planner for mission tests: the best of ``jitters`` random jitters of the
+    straight line (0.5 km in y, 5 m in z), ``planner(key, problem) -> PlanOutcome``.
+    Each trace adds 1 to ``traces["n"]``, so a test can count compilations."""
+    import uah_jax
+    from uah_jax.mission import PlanOutcome
+
+    def planner(key, problem):
+        traces["n"] += 1
+        n = problem.n_waypoints
+        line = uah_jax.straight_line(problem)
+        scale = jnp.concatenate([jnp.full(n, 0.5), jnp.full(n, 5.0)])
+        x = jnp.clip(line[None] + scale[None] * jax.random.normal(key, (jitters, 2 * n)),
+                     problem.lower[None], problem.upper[None])
+        f = jax.vmap(lambda e: uah_jax.path_cost(problem, e))(x)
+        return PlanOutcome(x[jnp.argmin(f)], lax.cummin(f), jnp.int32(1), jnp.int32(jitters))
+
+    return planner
+
+
+def no_jax():
+    """A context that fails on any host-to-device copy, i.e. on any JAX computation on
+    NumPy data (the pictures must draw from NumPy alone)."""
+    return jax.transfer_guard_host_to_device("disallow")
+
+
+def run_with_cpu_devices(script: str, n_devices: int = 2, timeout: float = 300) -> dict:
+    """Runs ``script`` in a fresh interpreter with ``n_devices`` host CPU devices and
+    returns the JSON it prints on a line starting with ``RESULT``."""
+    env = dict(os.environ)
+    env["XLA_FLAGS"] = (env.get("XLA_FLAGS", "")
+                        + f" --xla_force_host_platform_device_count={n_devices}")
+    env["JAX_PLATFORMS"] = "cpu"
+    proc = subprocess.run([sys.executable, "-c", script], env=env, capture_output=True,
+                          text=True, timeout=timeout)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    line = next(ln for ln in proc.stdout.splitlines() if ln.startswith("RESULT"))
+    return json.loads(line[len("RESULT"):])
