@@ -5,7 +5,9 @@ at any depth: a function-local import is still an edge, it only hides the cycle 
 function runs. An edge is the module a statement names: ``from uah_jax.threats.motion
 import X`` is an edge to ``uah_jax.threats.motion`` only; ``from uah_jax.threats import X``
 is an edge to the package ``uah_jax.threats`` (its ``__init__``) unless ``X`` is a
-submodule, in which case it is an edge to that submodule.
+submodule, in which case it is an edge to that submodule. And since Python runs a
+package's ``__init__`` before any of its modules, importing ``uah_jax.geo.build`` from
+outside ``uah_jax.geo`` is an edge to ``uah_jax.geo`` too.
 
 The rules (the layout shows the data flow, so a reader can follow a value down the
 floors without climbing back up):
@@ -138,10 +140,20 @@ def test_the_library_never_imports_its_root_package():
 
 
 def _graph() -> dict[str, set[str]]:
+    """Module -> the modules importing it runs. Importing ``a.b.c`` runs the packages
+    ``a.b``'s ``__init__`` first (Python imports parents before children), so that is an
+    edge too — except the root's (every module is inside it) and a package the importer
+    itself is inside (already running)."""
     graph: dict[str, set[str]] = {m: set() for m in MODULES}
     for imp in IMPORTS:
-        if imp.target in MODULES:
-            graph[imp.importer].add(imp.target)
+        if imp.target not in MODULES:
+            continue
+        graph[imp.importer].add(imp.target)
+        parts = imp.target.split(".")
+        for i in range(2, len(parts)):
+            parent = ".".join(parts[:i])
+            if _is_package(parent) and not _inside(imp.importer, parent):
+                graph[imp.importer].add(parent)
     return graph
 
 

@@ -26,8 +26,8 @@ import numpy as np
 
 from uah_jax import terrain as _terrain
 from uah_jax._io import atomic_write, to_jsonable
-from uah_jax.geo.georef import Geo
-from uah_jax.geo.rings import check_multipolygon
+from uah_jax.georef import Geo
+from uah_jax.rings import check_multipolygon
 
 __all__ = [
     "THREAT_KINDS", "Threat", "UAHParams", "CostParams", "MotionParams", "MotionTable",
@@ -364,7 +364,7 @@ class TerrainSpec:
         """
         import warnings
 
-        from uah_jax.geo.geotiff import read_geotiff
+        from uah_jax.geotiff import read_geotiff
 
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")  # the nodata warning comes when it is loaded
@@ -388,7 +388,7 @@ def _heights(spec: TerrainSpec, shape: tuple[int, int], extent: tuple[float, flo
 
 
 def _geotiff(spec: TerrainSpec):
-    from uah_jax.geo.geotiff import read_geotiff_cached
+    from uah_jax.geotiff import read_geotiff_cached
 
     return read_geotiff_cached(spec.path, spec.nodata, None if spec.geo is None else spec.geo.crs)
 

@@ -271,7 +271,7 @@ def test_importing_uah_jax_imports_no_geo_package():
 
 
 def test_missing_extra_names_it(monkeypatch):
-    from uah_jax.geo import _deps
+    from uah_jax import _deps
 
     monkeypatch.setitem(sys.modules, "pyproj", None)  # makes `import pyproj` fail
     with pytest.raises(ImportError, match=r"uah-jax\[geo\]"):

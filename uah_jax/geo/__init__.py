@@ -10,8 +10,8 @@ called and raise an ``ImportError`` naming the extra otherwise.
 from uah_jax.geo._export import FORMATS, Route, export, route
 from uah_jax.geo.build import geo_scenario
 from uah_jax.geo.geojson import add_geojson, read_geojson
-from uah_jax.geo.georef import WGS84, Geo
-from uah_jax.geo.geotiff import NODATA_RULES, GeoRaster, read_geotiff
+from uah_jax.georef import WGS84, Geo
+from uah_jax.geotiff import NODATA_RULES, GeoRaster, read_geotiff
 
 __all__ = [
     "Geo", "WGS84", "GeoRaster", "read_geotiff", "NODATA_RULES", "read_geojson",

@@ -47,7 +47,7 @@ from xml.sax.saxutils import escape
 import numpy as np
 
 from uah_jax._io import atomic_write
-from uah_jax.geo.rings import orient
+from uah_jax.rings import orient
 
 __all__ = ["Route", "route", "export", "FORMATS"]
 

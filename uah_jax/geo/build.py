@@ -53,7 +53,7 @@ def geo_scenario(dem, geojson=None, *, start, target, name: str | None = None,
         ...                  target=(-10.52, 105.65))
         >>> s.to_json("mission.json")  # then: uah-jax export mission.json --out m.plan
     """
-    from uah_jax.geo.geotiff import read_geotiff_cached
+    from uah_jax.geotiff import read_geotiff_cached
     from uah_jax.scenario import Scenario, TerrainSpec, UAHParams
     from uah_jax.terrain import Terrain
 

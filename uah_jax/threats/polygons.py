@@ -30,7 +30,7 @@ from typing import NamedTuple
 import jax.numpy as jnp
 import numpy as np
 
-from uah_jax.geo.rings import edges
+from uah_jax.rings import edges
 from uah_jax.scenario import Scenario
 from uah_jax.segments import field_segment_min
 from uah_jax.terrain import Terrain

@@ -40,8 +40,8 @@ from typing import NamedTuple
 
 import numpy as np
 
-from uah_jax.geo._deps import require
-from uah_jax.geo.georef import Geo, check_projected
+from uah_jax._deps import require
+from uah_jax.georef import Geo, check_projected
 
 __all__ = ["GeoRaster", "read_geotiff", "read_geotiff_cached", "NODATA_RULES"]
 

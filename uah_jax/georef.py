@@ -26,7 +26,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from uah_jax.geo._deps import require
+from uah_jax._deps import require
 
 __all__ = ["Geo", "WGS84"]
 
