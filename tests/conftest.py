@@ -29,6 +29,14 @@ def pytest_configure(config):
     if not hasattr(config, "workerinput") and "UAH_JAX_CACHE" not in os.environ:
         os.environ["UAH_JAX_CACHE"] = tempfile.mkdtemp(prefix="uah_jax_test_xla_")
         os.environ[_OWN_CACHE] = str(os.getpid())
+    # The test processes themselves share it too: a program one worker compiled (the
+    # presets' costs, the planners at the tests' sizes) is loaded by the other instead of
+    # compiled again. A loaded program is the executable compiling would give, so no
+    # result changes; tracing still happens, so the tests that count traces still count.
+    folder = os.environ["UAH_JAX_CACHE"]
+    if folder.strip().lower() not in {"off", "0", "false", "no", "none", ""}:
+        jax.config.update("jax_compilation_cache_dir", folder)
+        jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.5)
 
 
 def pytest_unconfigure(config):

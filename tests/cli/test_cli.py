@@ -168,6 +168,7 @@ def test_forecast_runs_once_and_writes_three_pngs(tmp_path, capsys, monkeypatch)
     out = capsys.readouterr().out
     assert len(re.findall(r"^forecast: [\d.]+ s \(compilation included\)$", out, re.M)) == 1
     assert "scenario map1: 4 threats" in out
+    assert "wrote" in out and "map1_zones.png" in out
     for k, kind in enumerate(("radar", "missile", "gun", "missile")):
         assert re.search(rf"^{k + 1}: {kind}\s+\d+\s+\d+\s+[\d.]+$", out, re.M)
     names = sorted(p.name for p in tmp_path.iterdir())
@@ -197,10 +198,6 @@ def test_show_reports_every_no_fly_zone_after_the_threats(tmp_path, capsys):
     assert int(zone.group(2)) > 0
 
 
-def test_forecast_command_writes_its_pictures_and_rejects_bad_options(tmp_path, capsys):
-    assert cli.main(["forecast", "map1", "--out", str(tmp_path / "b"), "--particles", "64",
-                     "--horizon", "0.5"]) == 0
-    out = capsys.readouterr().out
-    assert "wrote" in out and "map1_zones.png" in out
+def test_forecast_command_rejects_a_bad_option_in_one_line(capsys):
     assert cli.main(["forecast", "map1", "--particles", "0"]) == 2
     assert "particles" in capsys.readouterr().err

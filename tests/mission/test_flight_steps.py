@@ -42,7 +42,7 @@ def _straight(key, problem):
     return PlanOutcome(e, lax.cummin(jnp.zeros(1)), jnp.int32(0), jnp.int32(1))
 
 
-@pytest.mark.parametrize("strategy", ["replan", "static-replan"])
+@pytest.mark.parametrize("strategy", ["replan"])  # static pictures: test_each_replan_...
 def test_init_and_step_reproduce_fly(strategy):
     """Driving ``init``/``step`` by hand gives ``fly``'s track, plans and threats."""
     key, wk = jax.random.key(4), jax.random.key(9)
