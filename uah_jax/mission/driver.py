@@ -200,22 +200,24 @@ def polyline(waypoints) -> Polyline:
 
 @dataclasses.dataclass(frozen=True)
 class FlightConfig:
-    """The settings of one mission, fixed for its whole flight (see :func:`fly`)."""
+    """The settings of one mission, fixed for its whole flight: :func:`fly`'s arguments,
+    validated and resolved by :func:`flight` (``warn_tol_km``, ``max_steps`` and the
+    forecast's ``horizon_h`` and slice ``dt_h`` filled in from the scenario)."""
 
-    strategy: str = "replan"
-    n_waypoints: int = 16
-    segment_samples: int = 4
-    control_slices: int = 1
-    predict_every: int = 1
-    obs_sigma_km: float = 0.5
-    lookahead_h: float | None = None
-    warn: str = "new"
-    warn_tol_km: float = 1.0
-    max_steps: int = 1
-    max_replans: int | None = None
-    forecast_options: dict = dataclasses.field(default_factory=dict)
-    horizon_h: float = 1.0
-    dt_h: float = 2.0 / 60.0
+    strategy: str
+    n_waypoints: int
+    segment_samples: int
+    control_slices: int
+    predict_every: int
+    obs_sigma_km: float
+    lookahead_h: float | None
+    warn: str
+    warn_tol_km: float
+    max_steps: int
+    max_replans: int | None
+    forecast_options: dict
+    horizon_h: float
+    dt_h: float
 
     @property
     def control_h(self) -> float:
