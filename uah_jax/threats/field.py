@@ -90,21 +90,25 @@ class StaticField(NamedTuple):
         return jnp.hypot(px - s * ex, py - s * ey)
 
 
-def static_field(scenario, pad_to: int | None = None) -> StaticField:
-    """The :class:`StaticField` of a scenario's threats at their initial positions.
+def static_field(scenario, pad_to: int | None = None, *, positions=None) -> StaticField:
+    """The :class:`StaticField` of a scenario's threats at their initial positions (or at
+    ``positions``, e.g. an observation).
 
     Args:
         scenario: a :class:`~uah_jax.Scenario`.
         pad_to: pad the threat axis to this many slots (inactive), so scenarios with
             different threat counts share one compiled cost; default: no padding.
             Padded slots are inactive (see :mod:`uah_jax.threats.slots`).
+        positions: ``[K, 2]`` (x, y km) of the threats instead of their initial ones
+            (the replanning driver's static picture of its newest observation).
 
     Raises:
         ValueError: if ``pad_to`` is smaller than the number of threats.
     """
     slots = threat_slots(scenario, pad_to)
     terrain = scenario.terrain_model()
-    xy_j = jnp.asarray(np.stack([slots.x, slots.y], axis=-1))
+    xy_j = jnp.asarray(np.stack([slots.x, slots.y], axis=-1) if positions is None
+                       else np.asarray(positions, np.float32))
     height = terrain.height(xy_j[:, 0], xy_j[:, 1])
     return StaticField(xy_j, height.astype(jnp.float32), jnp.asarray(slots.radius),
                        jnp.asarray(slots.kind), jnp.asarray(slots.active))

@@ -32,7 +32,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from uah_jax.scenario import THREAT_KINDS, Scenario
-from uah_jax.threats.field import StaticField
+from uah_jax.threats.field import static_field
 from uah_jax.threats.forecast.api import add_table, default_horizon, refresh_zones
 from uah_jax.threats.forecast.config import ForecastOptions, split_options
 from uah_jax.threats.forecast.inputs import PreparedForecast, prepare_forecast
@@ -159,7 +159,7 @@ class ThreatPicture:
             return PictureView(t, forecast=fc,
                                pending=None if live_h is None else (key, states, noise))
         xy = _xy(states).astype(np.float32)
-        field = jax.block_until_ready(self._with_zones(self._static(xy)))
+        field = jax.block_until_ready(self._with_zones(static_field(self.scenario, positions=xy)))
         return PictureView(t, field=field, static_xy=xy)
 
     def _prepared_with_noise(self, noise: float) -> PreparedForecast:
@@ -220,14 +220,6 @@ class ThreatPicture:
         xy = np.asarray(view.static_xy, np.float64)
         return (np.asarray([view.t]),
                 np.concatenate([xy, np.zeros((xy.shape[0], 1))], axis=-1)[:, None, :])
-
-    def _static(self, xy) -> StaticField:
-        terrain = self.scenario.terrain_model()
-        slots = self.slots
-        xy = jnp.asarray(xy, jnp.float32)
-        return StaticField(xy, terrain.height(xy[:, 0], xy[:, 1]).astype(jnp.float32),
-                           jnp.asarray(slots.radius), jnp.asarray(slots.kind),
-                           jnp.asarray(slots.active))
 
 
 def threat_picture(scenario: Scenario, kind: str = "forecast", *,
