@@ -3,6 +3,7 @@
 import json
 import math
 import os
+import re
 
 import jax
 import jax.numpy as jnp
@@ -34,7 +35,7 @@ def _base(**kw):
     (dict(target=(99.0, 60.0, 100.0)), r"`target` .* lies outside the map"),
     (dict(start=(1.0, 1.0, 2000.0)),
      r"`start` .* lies outside the map box .* z in \[0.0, 1000.0\]"),
-    (dict(target=(1.0, 40.0, 100.0)), r"`target` .* must differ from `start` in x"),
+    (dict(target=(1.0, 1.0, 200.0)), r"`target` .* must differ from `start` in \(x, y\)"),
     (dict(start=(1.0, float("nan"), 100.0)), r"`start` .* must be finite"),
     (dict(bounds=(0.0, 100.0, 0.0, float("inf"), 0.0, 1.0)), r"`bounds` .* must be finite"),
     (dict(bounds=(100.0, 0.0, 0.0, 50.0, 0.0, 1000.0)), r"`bounds` .* x_min < x_max"),
@@ -107,6 +108,91 @@ def test_building_a_scenario_reads_no_dem(tmp_path):
     dem = np.random.default_rng(1).uniform(0, 100, size=s.grid_shape).astype(np.float32)
     np.save(tmp_path / "later.npy", dem)
     np.testing.assert_array_equal(s.heights(), dem)  # written after the scenario was built
+
+
+# -- S and T at or above the terrain (checked when the heights are first read) ----------
+
+def _under_ground_message(name, point, ground, h_safe=30.0):
+    """The expected message, its numbers from the independent ground height."""
+    return (rf"`{name}` \(={re.escape(repr(tuple(point)))}\) is {ground - point[2]:.1f} m under "
+            rf"the terrain: its altitude {point[2]:.1f} m, the ground there {ground:.1f} m "
+            rf"\(raise it to at least the ground \+ H_safe = {ground + h_safe:.1f} m\)")
+
+
+def test_target_under_generated_terrain_is_refused():
+    probe = _base()
+    h = np.asarray(probe.heights(), np.float64)
+    i, j = np.unravel_index(np.argmax(h), h.shape)
+    x, y = float(min(j, h.shape[1] - 2)) + 0.3, float(min(i, h.shape[0] - 2)) + 0.6
+    ground = bilinear_ref(h, 1.0, 0.0, 0.0, x, y)
+    assert ground > 160.0  # so that 155 m under it is still inside the z box
+    target = (x, y, round(ground - 155.0, 3))
+    s = _base(target=target)  # building reads no terrain
+    with pytest.raises(ValueError, match=_under_ground_message("target", target, ground)):
+        s.heights()
+    with pytest.raises(ValueError, match="`target` .* under the terrain"):
+        s.terrain_model()  # what the cost and the forecast read
+    # the ground the message names is the bilinear surface the cost samples
+    t = probe.terrain_model()
+    np.testing.assert_allclose(float(t.height(x, y)), ground, rtol=1e-6)
+
+
+def test_start_under_dem_file_is_refused(tmp_path):
+    dem = np.random.default_rng(3).uniform(300.0, 500.0, size=(26, 51)).astype(np.float32)
+    np.save(tmp_path / "dem.npy", dem)
+    start = (12.25, 7.5, 200.0)
+    ground = bilinear_ref(dem.astype(np.float64), 1.0, 10.0, 5.0, 12.25, 7.5)
+    s = Scenario(name="user", bounds=(10.0, 60.0, 5.0, 30.0, 0.0, 800.0), start=start,
+                 target=(59.0, 29.0, 700.0), cell_km=1.0,
+                 terrain=TerrainSpec.from_file(tmp_path / "dem.npy"))
+    with pytest.raises(ValueError, match=_under_ground_message("start", start, ground)) as e:
+        s.heights()
+    said = float(re.search(r"the ground there ([0-9.]+) m", str(e.value)).group(1))
+    assert abs(said - ground) <= 0.05
+    # through JSON (what `uah-jax` reads) the same
+    s.to_json(tmp_path / "s.json")
+    with pytest.raises(ValueError, match="`start` .* under the terrain"):
+        Scenario.from_json(tmp_path / "s.json").heights()
+
+
+def test_points_on_the_ground_and_below_h_safe_pass(tmp_path):
+    dem = np.random.default_rng(4).uniform(100.0, 400.0, size=(26, 51)).astype(np.float32)
+    np.save(tmp_path / "dem.npy", dem)
+    h = dem.astype(np.float64)
+    x, y = 33.7, 18.2  # between nodes
+    on_ground = bilinear_ref(h, 1.0, 10.0, 5.0, x, y)
+    node = float(dem[4, 7])  # at the node (x, y) = (17, 9)
+    s = Scenario(name="on", bounds=(10.0, 60.0, 5.0, 30.0, 0.0, 800.0),
+                 start=(17.0, 9.0, node), target=(x, y, on_ground), cell_km=1.0,
+                 terrain=TerrainSpec.from_file(tmp_path / "dem.npy"))
+    np.testing.assert_array_equal(s.heights(), dem)
+    s.replace(target=(x, y, on_ground + 10.0)).heights()  # under ground + H_safe: allowed
+    with pytest.raises(ValueError, match="`target` .* is 1.0 m under the terrain"):
+        s.replace(target=(x, y, on_ground - 1.0)).heights()
+
+
+def test_ground_check_runs_once_per_scenario(monkeypatch):
+    import uah_jax.scenario as scenario_module
+
+    calls = []
+    real = scenario_module._check_above_ground
+    monkeypatch.setattr(scenario_module, "_check_above_ground",
+                        lambda name, *a: (calls.append(name), real(name, *a)))
+    s = _base()
+    s.heights(check=False)  # placing S and T (as the presets do) skips it ...
+    assert calls == []
+    for _ in range(3):
+        s.heights()  # ... the first checked read runs it, later reads do not
+    s.terrain_model()
+    assert calls == ["start", "target"]
+
+
+def test_presets_stand_at_least_h_safe_above_ground():
+    for s in (uah_jax.scenarios.map1(), uah_jax.scenarios.map2()):
+        h = np.asarray(s.heights(), np.float64)
+        for p in (s.start, s.target):
+            ground = bilinear_ref(h, s.cell_km, s.bounds[0], s.bounds[2], p[0], p[1])
+            assert p[2] >= ground + s.uah.h_safe - 1e-3
 
 
 def test_bad_json_messages(tmp_path):

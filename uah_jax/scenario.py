@@ -6,8 +6,10 @@ threats, the helicopter's parameters, the cost constants and the threat-motion
 parameters of Table 3. Everything is checked when the object is built, with an error
 that names the field and shows the bad value; building one does no I/O, so a DEM file is
 read, and checked against the bounds, when its heights are first asked for
-(:meth:`Scenario.heights`, cached). :meth:`Scenario.to_json` and
-:meth:`Scenario.from_json` round-trip exactly (no pickle, no eval).
+(:meth:`Scenario.heights`, cached), and S and T are checked then to be at or above the
+ground under them (an end point under the terrain is an impossible problem).
+:meth:`Scenario.to_json` and :meth:`Scenario.from_json` round-trip exactly (no pickle,
+no eval).
 
 Units (docs/model.md §1): x, y in km; z in m; speeds in km/h; angles in degrees at this boundary.
 """
@@ -387,6 +389,39 @@ def _heights(spec: TerrainSpec, shape: tuple[int, int], extent: tuple[float, flo
     return h
 
 
+#: Rounding slack (m) of the under-the-terrain check: the cost samples the terrain in
+#: float32, so a point placed exactly on the ground may read a hair under it.
+_GROUND_TOL_M = 1e-3
+
+
+def _ground_height(heights: np.ndarray, cell_km: float, x_min: float, y_min: float,
+                  x: float, y: float) -> float:
+    """Bilinear ground height (m) at ``(x, y)`` km of the node-centred grid ``heights``,
+    clamped at the border, in float64: the same surface as :meth:`uah_jax.Terrain.height`
+    (docs/model.md §1, units and frames)."""
+    h = np.asarray(heights, dtype=np.float64)
+    rows, cols = h.shape
+    u = min(max((x - x_min) / cell_km, 0.0), cols - 1.0)
+    v = min(max((y - y_min) / cell_km, 0.0), rows - 1.0)
+    j0 = min(int(math.floor(u)), cols - 2)
+    i0 = min(int(math.floor(v)), rows - 2)
+    fu, fv = u - j0, v - i0
+    top = h[i0, j0] + fu * (h[i0, j0 + 1] - h[i0, j0])
+    bot = h[i0 + 1, j0] + fu * (h[i0 + 1, j0 + 1] - h[i0 + 1, j0])
+    return float(top + fv * (bot - top))
+
+
+def _check_above_ground(name: str, point, heights, cell_km, x_min, y_min, h_safe) -> None:
+    """Raises ``ValueError`` when ``point`` (x km, y km, z m) is under the terrain."""
+    ground = _ground_height(heights, cell_km, x_min, y_min, point[0], point[1])
+    z = float(point[2])
+    if z < ground - _GROUND_TOL_M:
+        raise ValueError(
+            f"`{name}` (={tuple(point)!r}) is {ground - z:.1f} m under the terrain: its "
+            f"altitude {z:.1f} m, the ground there {ground:.1f} m (raise it to at least the "
+            f"ground + H_safe = {ground + h_safe:.1f} m)")
+
+
 def _geotiff(spec: TerrainSpec):
     from uah_jax.geotiff import read_geotiff_cached
 
@@ -401,7 +436,8 @@ class Scenario:
         name: a label.
         bounds: ``(x_min, x_max, y_min, y_max, z_min, z_max)``: x, y in km, z in m (eq. 20).
         start: S = ``(x, y, z)`` (km, km, m).
-        target: T = ``(x, y, z)``; ``target.x != start.x`` (the x-planes of eq. 1).
+        target: T = ``(x, y, z)``, at another ``(x, y)`` than S (the waypoint planes are
+            perpendicular to S→T, eq. 1).
         cell_km: terrain node spacing, km; a generated terrain has
             ``(x_max - x_min) / cell_km + 1`` columns (must be an integer count), a DEM
             file must have exactly the columns and rows the bounds imply.
@@ -441,8 +477,9 @@ class Scenario:
             inside = x0 <= p[0] <= x1 and y0 <= p[1] <= y1 and z0 <= p[2] <= z1
             _check(inside, nm, p, f"lies outside the map box x in [{x0}, {x1}], "
                    f"y in [{y0}, {y1}], z in [{z0}, {z1}]")
-        _check(self.start[0] != self.target[0], "target", self.target,
-               "must differ from `start` in x (the path is encoded on x-planes, eq. 1)")
+        _check(self.start[:2] != self.target[:2], "target", self.target,
+               "must differ from `start` in (x, y) (the waypoint planes are perpendicular "
+               "to the S→T line, eq. 1)")
         threats = tuple(self.threats)
         object.__setattr__(self, "threats", threats)
         for i, t in enumerate(threats):
@@ -491,17 +528,27 @@ class Scenario:
                    "into a whole number of cells")
         return (int(round(ny)) + 1, int(round(nx)) + 1)
 
-    def heights(self) -> np.ndarray:
+    def heights(self, *, check: bool = True) -> np.ndarray:
         """The terrain heights ``[H, W]`` (m) as a read-only NumPy array.
 
         A DEM file is read on the first call (cached for the process, per terrain spec
         and grid) and checked then against the scenario: its shape must be the grid the
         bounds and ``cell_km`` imply, a GeoTIFF's pixel size must be ``cell_km``.
 
+        The first call also checks that S and T are at or above the ground under them
+        (the bilinear surface of :meth:`uah_jax.Terrain.height`): a point under the
+        terrain is an impossible problem (the collision penalty, eq. 37, cannot be
+        cleared at a fixed end point). A point between the ground and ground + H_safe
+        is accepted (a start on a helipad; the presets lift S and T to H_safe).
+        ``check=False`` reads the heights without that check (to place S and T on the
+        terrain, as the presets do); the DEM's fit is checked either way.
+
         Raises:
             ValueError: a DEM that does not fit the scenario (the message names the
-                field), or an unreadable one (:func:`uah_jax.terrain.load_heights`,
-                :func:`uah_jax.geo.read_geotiff`). FileNotFoundError: a missing DEM.
+                field), an unreadable one (:func:`uah_jax.terrain.load_heights`,
+                :func:`uah_jax.geo.read_geotiff`), or ``start``/``target`` under the
+                terrain (the message gives its altitude and the ground's).
+                FileNotFoundError: a missing DEM.
         """
         spec, shape = self.terrain, self.grid_shape
         if spec.georeferenced:
@@ -509,16 +556,26 @@ class Scenario:
             _check(abs(r.cell_km - self.cell_km) <= 1e-9 * r.cell_km, "cell_km", self.cell_km,
                    f"must equal the GeoTIFF's pixel size ({r.cell_km} km)")
         h = _heights(spec, shape, self.extent)
-        if spec.kind == "file":
-            _check(tuple(h.shape) == shape, "terrain", spec.path,
-                   f"has shape {tuple(h.shape)} (rows, cols), but the bounds and "
-                   f"`cell_km`={self.cell_km} imply {shape}")
+        if not self.__dict__.get("_ground_checked", False):
+            if spec.kind == "file":
+                _check(tuple(h.shape) == shape, "terrain", spec.path,
+                       f"has shape {tuple(h.shape)} (rows, cols), but the bounds and "
+                       f"`cell_km`={self.cell_km} imply {shape}")
+            if not check:
+                return h
+            for nm in ("start", "target"):
+                _check_above_ground(nm, getattr(self, nm), h, self.cell_km, self.bounds[0],
+                                    self.bounds[2], self.uah.h_safe)
+            # Checked once per scenario object: the flag is not a field, so equality,
+            # hashing and the JSON form are unchanged.
+            object.__setattr__(self, "_ground_checked", True)
         return h
 
-    def terrain_model(self) -> _terrain.Terrain:
-        """The :class:`~uah_jax.Terrain` pytree of this scenario."""
-        return _terrain.Terrain.from_array(self.heights(), self.cell_km, self.bounds[0],
-                                           self.bounds[2])
+    def terrain_model(self, *, check: bool = True) -> _terrain.Terrain:
+        """The :class:`~uah_jax.Terrain` pytree of this scenario (``check`` as in
+        :meth:`heights`)."""
+        return _terrain.Terrain.from_array(self.heights(check=check), self.cell_km,
+                                           self.bounds[0], self.bounds[2])
 
     @property
     def geo(self) -> Geo | None:

@@ -18,7 +18,7 @@ __all__ = ["map1", "map2", "PRESETS", "get"]
 
 def _lift(scenario: Scenario) -> Scenario:
     """Raises S and T to terrain + H_safe where the terrain is higher (docs/model.md §8.1)."""
-    terrain = scenario.terrain_model()
+    terrain = scenario.terrain_model(check=False)  # S and T may be under it until lifted
     h_safe = scenario.uah.h_safe
     out = {}
     for nm in ("start", "target"):
