@@ -223,8 +223,14 @@ def test_make_problem_errors(presets):
         uah_jax.make_problem(s, w9=1.0)
     with pytest.raises(ValueError, match=r"`kappa2` \(=-1.0\) must be > 0"):
         uah_jax.make_problem(s, kappa2=-1.0)
-    with pytest.raises(ValueError, match="must differ from the target in x"):
+    # Map 1 runs within 45 degrees of +x, so "auto" keeps the paper's x-planes (also for
+    # a replan from a point below T); the st frame plans from there (docs/model.md §2.2).
+    with pytest.raises(ValueError, match="must differ from the target in x for planes='x'"):
         uah_jax.make_problem(s, start=(200.0, 10.0, 100.0))
+    north = uah_jax.make_problem(s, n_waypoints=3, start=(200.0, 10.0, 100.0), planes="st")
+    wp = np.asarray(uah_jax.decode(north, uah_jax.straight_line(north)))
+    np.testing.assert_allclose(wp[:, 0], 200.0, atol=1e-4)
+    np.testing.assert_allclose(wp[:, 1], [10.0, 57.5, 105.0, 152.5, 200.0], rtol=1e-6)
     p = uah_jax.make_problem(s, w2=2.0, max_turn_deg=None, kappa2=2.0)
     assert float(p.weights[1]) == 2.0 and float(p.max_turn_rad) == pytest.approx(math.pi)
     # Integer exponent kappa2 = 2 against the reference.

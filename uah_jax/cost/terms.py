@@ -25,9 +25,12 @@ Performance: the threat term is the hot loop ((n + (n+1) M) points × K threats)
 compares squared distances, takes ``1/d`` as one ``rsqrt`` and evaluates all three threat
 types as one rational ``cv (inside (1 + a / (b + c)) + (1 - inside) / d)`` with per-threat
 a, b, c, i.e. one division per point and threat, on ``[K, P]`` arrays (points minor, so
-XLA vectorises along them). The planes fix every point's x, so terrain columns and
-x-offsets are computed once per call, not per path (see
-:func:`uah_jax.terrain.height_by_columns`).
+XLA vectorises along them). In the paper's ``"x"`` frame the planes fix every point's
+x, so terrain columns and x-offsets are computed once per call, not per path (see
+:func:`uah_jax.terrain.height_by_columns`); in the ``"st"`` frame (planes perpendicular
+to S→T, :func:`~uah_jax.make_problem`'s ``planes``) the points' x moves with the path and
+the terrain and fields are read with their general bilinear lookups
+(:func:`~uah_jax.cost.point_heights`).
 """
 
 from __future__ import annotations
@@ -38,8 +41,7 @@ import jax
 import jax.numpy as jnp
 from jax import lax
 
-from uah_jax.cost.problem import PathSamples, Problem, sample_path
-from uah_jax.terrain import height_by_columns
+from uah_jax.cost.problem import PathSamples, Problem, point_heights, sample_path
 from uah_jax.threats.grid_field import sample_field
 
 __all__ = ["CostTerms", "cost_terms", "path_cost", "smooth_cost_terms", "smooth_path_cost",
@@ -136,7 +138,7 @@ def _terms(problem: Problem, E, step) -> CostTerms:
     f1 = jnp.sum(q.seg)
 
     # Terrain at every evaluation point (first n are the waypoints).
-    h_t = height_by_columns(problem.terrain, q.x, q.y)
+    h_t = point_heights(problem, q.x, q.y)
     z_wp, h_wp = q.z[:n], h_t[:n]
     # f3 (eq. 29): H_con if z - H_t - H_safe <= H_con, else z - H_t.
     above = step(z_wp - h_wp - problem.h_safe - problem.h_con, _ALT_SCALE_M)

@@ -121,7 +121,11 @@ def assess(problem: Problem, E) -> Assessment:
 
     Args:
         problem: the :class:`~uah_jax.Problem` (its threat field decides "clear").
-        E: ``[2n]`` path ``[y_1..y_n, z_1..z_n]`` (eq. 1).
+        E: ``[2n]`` path ``[y_1..y_n, z_1..z_n]`` (eq. 1; ``[v.., z..]`` in the ``"st"``
+            frame). The verdict reads the decoded map points (:func:`~uah_jax.cost.sample_path`)
+            and the general lookups (:meth:`~uah_jax.Terrain.height`, the field's
+            ``sample`` and ``segment_min``), so it is the same dense reference in both
+            frames.
 
     Returns:
         :class:`Assessment`.

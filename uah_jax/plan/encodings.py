@@ -1,13 +1,16 @@
 """Path encodings: search vectors that decode to the paper's path E (eq. 1).
 
-The paper searches E = [y_1..y_n, z_1..z_n] directly in the box of eq. 20. An
+The paper searches E = [y_1..y_n, z_1..z_n] directly in the box of eq. 20 (in the
+``"st"`` frame of :func:`~uah_jax.make_problem`, E = [v_1..v_n, z_1..z_n] with v the
+offset from the S-to-T line; "y" below stands for either). An
 *encoding* is a map ``theta -> E`` over its own box, so any optimiser searches ``theta``
 and the cost (eq. 19) is always evaluated on the decoded E: the model is unchanged, only
 the search space is. Two independent choices (``docs/model.md``, "Planner extensions"):
 
 * **Horizontal** (``harmonics``): ``H > 0`` searches H coefficients of a sine series
   added to the straight S-to-T line, ``y_k = y_line(s_k) + sum_h a_h sin(h pi s_k)`` with
-  ``s_k = k / (n + 1)``, ``a_h`` in ``[-A / h, A / h]`` and ``A`` the map's width. Every
+  ``s_k = k / (n + 1)``, ``a_h`` in ``[-A / h, A / h]`` and ``A`` the map's width (the
+  widest plane's in the ``"st"`` frame, whose planes differ in width). Every
   decoded path is smooth (few turns, so yaw limits, eqs. 30–32, hold) and its low
   frequencies are what decides which side of a threat it passes; ``H = 0`` searches
   ``y_1..y_n`` as in eq. 1.
@@ -35,7 +38,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from uah_jax._checks import check_int
-from uah_jax.cost.problem import Problem, sample_path
+from uah_jax.cost.problem import Problem, point_heights, sample_path, straight_line, waypoint_xy
 from uah_jax.cost.terms import path_cost, smooth_path_cost
 from uah_jax.plan._assess import segment_times
 from uah_jax.plan.lift import end_altitudes
@@ -113,7 +116,10 @@ jax.tree_util.register_dataclass(Encoded, data_fields=["problem", "base", "basis
 
 
 def straight_e(problem: Problem) -> jnp.ndarray:
-    """E ``[2n]`` of the straight S-to-T line (y and z linear in x)."""
+    """E ``[2n]`` of the straight S-to-T line (y and z linear in x; in the ``"st"`` frame
+    v = 0, :func:`~uah_jax.straight_line`)."""
+    if problem.planes != "x":
+        return straight_line(problem)
     n = problem.n_waypoints
     fr = jnp.arange(1, n + 1, dtype=jnp.float32) / (n + 1)
     s, t = problem.start, problem.target
@@ -155,7 +161,9 @@ def encode(problem: Problem, encoding: Encoding | None = None, base=None,
     for c in range(1 if enc.altitude == "terrain" else 2):
         width = hi[c * n:(c + 1) * n] - lo[c * n:(c + 1) * n]
         if H:
-            amp = scale * width[0] / jnp.arange(1, H + 1, dtype=jnp.float32)
+            # A: the box's width; the "st" frame's planes differ in width, so the widest.
+            a_max = width[0] if problem.planes == "x" else jnp.max(width)
+            amp = scale * a_max / jnp.arange(1, H + 1, dtype=jnp.float32)
             parts_lo.append(-amp)
             parts_hi.append(amp)
         elif enc.local is not None:
@@ -175,12 +183,18 @@ def _terrain_altitude(problem: Problem, y):
     s, t = problem.start, problem.target
     f = jnp.arange(1, m + 1, dtype=jnp.float32) / (m + 1)  # [m]
     lerp = lambda w: (w[:-1, None] + f[None, :] * (w[1:] - w[:-1])[:, None]).reshape(-1)  # noqa: E731
-    wx = jnp.concatenate([s[:1], problem.xs, t[:1]])
-    wy = jnp.concatenate([s[1:2], y, t[1:2]])
-    # One lookup for waypoints and samples; x is fixed by the planes, so the cost's
-    # column-wise bilinear sampler applies (and agrees with the cost to the last bit).
-    h = height_by_columns(problem.terrain, jnp.concatenate([problem.xs, lerp(wx)]),
-                          jnp.concatenate([y, lerp(wy)]))
+    if problem.planes == "x":
+        wx = jnp.concatenate([s[:1], problem.xs, t[:1]])
+        wy = jnp.concatenate([s[1:2], y, t[1:2]])
+        # One lookup for waypoints and samples; x is fixed by the planes, so the cost's
+        # column-wise bilinear sampler applies (and agrees with the cost to the last bit).
+        h = height_by_columns(problem.terrain, jnp.concatenate([problem.xs, lerp(wx)]),
+                              jnp.concatenate([y, lerp(wy)]))
+    else:
+        # "st" frame: x moves with the path; the cost's general bilinear lookup.
+        wx, wy = waypoint_xy(problem, y)
+        h = point_heights(problem, jnp.concatenate([wx[1:-1], lerp(wx)]),
+                          jnp.concatenate([wy[1:-1], lerp(wy)]))
     z = h[:n] + problem.h_safe + problem.h_con - _REPAIR_MARGIN_M
     if m == 0:
         return z
@@ -292,8 +306,7 @@ def _whole_path_penalty(E, data: Encoded):
     fld = p.field
     if not getattr(fld, "cheap_segment_min", False):
         return out + _sagitta_penalty(E, p)
-    wx = jnp.concatenate([p.start[:1], p.xs, p.target[:1]])
-    wy = jnp.concatenate([p.start[1:2], E[:n], p.target[1:2]])
+    wx, wy = waypoint_xy(p, E[:n])
     zero = jnp.zeros((n + 1,), E.dtype)  # static fields: the times are unused
     d = fld.segment_min(wx[:-1], wy[:-1], zero, wx[1:], wy[1:], zero)  # [K, n+1]
     inside = (d <= fld.radius[:, None]) & fld.active[:, None]

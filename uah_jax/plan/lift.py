@@ -16,12 +16,12 @@ References:
 
 from __future__ import annotations
 
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import jax.numpy as jnp
 from jax import lax
 
-from uah_jax.cost.problem import Problem, sample_path
+from uah_jax.cost.problem import Problem, frame_xy, sample_path
 from uah_jax.plan._assess import segment_ends, terrain_floors
 from uah_jax.segments import line_breaks, piece_points, pieces, terrain_clearance
 
@@ -54,7 +54,8 @@ def lift_path(problem: Problem, E, rounds: int = LIFT_ROUNDS,
 
     Args:
         problem: the :class:`~uah_jax.Problem` (terrain, H_safe, S, T, bounds).
-        E: ``[2n]`` path ``[y_1..y_n, z_1..z_n]`` (eq. 1).
+        E: ``[2n]`` path ``[y_1..y_n, z_1..z_n]`` (eq. 1; ``[v.., z..]`` in the ``"st"``
+            frame: the repair reads the decoded map points, so it works in both).
         rounds: repair rounds (static).
         margin_m: clearance above H_safe given to a repaired segment, m.
 
@@ -90,27 +91,38 @@ def lift_path(problem: Problem, E, rounds: int = LIFT_ROUNDS,
 
 class EndAltitudes(NamedTuple):
     """The lowest altitude of p_1 (p_n) whose straight segment from S (to T) clears
-    terrain + H_safe everywhere, tabulated over y (a pytree; :func:`end_altitudes`).
+    terrain + H_safe everywhere, tabulated over y (over v in the ``"st"`` frame; a
+    pytree; :func:`end_altitudes`).
 
     Attributes:
         first, last: ``[Ny]`` m at ``y = y0 + j / inv_dy``.
         y0: ``[]`` km. inv_dy: ``[]`` 1/km.
+        y0_last, inv_dy_last: the ``last`` table's own origin and spacing where the
+            first and last planes differ in width (the ``"st"`` frame); ``None``: the
+            same as ``first``'s (the ``"x"`` frame).
     """
 
     first: jnp.ndarray
     last: jnp.ndarray
     y0: jnp.ndarray
     inv_dy: jnp.ndarray
+    y0_last: Any = None
+    inv_dy_last: Any = None
 
     def required(self, y_first, y_last):
         """``(z_1, z_n)`` m needed at ``y_1, y_n`` km: the larger of the two nodes around
         each y (the requirement is continuous in y; the final :func:`lift_path` absorbs
         what is left between nodes)."""
-        def read(table, y):
-            u = jnp.clip((y - self.y0) * self.inv_dy, 0.0, table.shape[0] - 1.0)
+        def read(table, y, y0, inv_dy):
+            u = jnp.clip((y - y0) * inv_dy, 0.0, table.shape[0] - 1.0)
             j = jnp.clip(jnp.floor(u).astype(jnp.int32), 0, table.shape[0] - 2)
             return jnp.maximum(table[j], table[j + 1])
-        return read(self.first, y_first), read(self.last, y_last)
+        if self.y0_last is None:
+            y0_last, inv_last = self.y0, self.inv_dy
+        else:
+            y0_last, inv_last = self.y0_last, self.inv_dy_last
+        return (read(self.first, y_first, self.y0, self.inv_dy),
+                read(self.last, y_last, y0_last, inv_last))
 
 
 def end_altitudes(problem: Problem) -> EndAltitudes:
@@ -123,7 +135,9 @@ def end_altitudes(problem: Problem) -> EndAltitudes:
     objective reads this table so that its search sees that (the interior segments are
     repaired exactly afterwards by :func:`lift_path`). The nodes are half a terrain cell
     apart, at most :data:`END_NODES_MAX` across the box's y range (both derived from the
-    scenario); each value is the largest requirement over the segment's pieces between
+    scenario; in the ``"st"`` frame over each end plane's own v interval, the free end
+    at ``start + a u + v n``); each value is the largest requirement over the segment's
+    pieces between
     grid-line crossings, read at four points each (what is left between those points is
     a fraction of a metre, and the final :func:`lift_path` repairs it exactly).
 
@@ -141,13 +155,13 @@ def end_altitudes(problem: Problem) -> EndAltitudes:
     terrain = problem.terrain
     inv_cell = 1.0 / terrain.cell_km
 
-    def table(end, x, fixed_first):
-        # Segments between the fixed end (S or T) and (x, y_j). The horizontal geometry
-        # does not depend on z, so the terrain along them is read once: at a point where
-        # the free end weighs w (z = z_fixed (1 - w) + z_free w) the segment clears when
-        # z_free >= (H + H_safe + allowance - z_fixed (1 - w)) / w.
-        ex, ey, fx = (jnp.full((ny,), v) for v in (end[0], end[1], x))
-        ax, ay, bx, by = (ex, ey, fx, y) if fixed_first else (fx, y, ex, ey)
+    def table(end, fx, fy, fixed_first):
+        # Segments between the fixed end (S or T) and (fx_j, fy_j). The horizontal
+        # geometry does not depend on z, so the terrain along them is read once: at a
+        # point where the free end weighs w (z = z_fixed (1 - w) + z_free w) the segment
+        # clears when z_free >= (H + H_safe + allowance - z_fixed (1 - w)) / w.
+        ex, ey = (jnp.full((ny,), v) for v in (end[0], end[1]))
+        ax, ay, bx, by = (ex, ey, fx, fy) if fixed_first else (fx, fy, ex, ey)
         br = jnp.concatenate([line_breaks(ax, bx, terrain.x_min, inv_cell, cols),
                               line_breaks(ay, by, terrain.y_min, inv_cell, rows)], axis=1)
         lo, hi = pieces(br)
@@ -161,7 +175,16 @@ def end_altitudes(problem: Problem) -> EndAltitudes:
         # Points within 1e-3 of the fixed end are left to lift_path (a ratio over ~0).
         return jnp.max(jnp.where(w > 1e-3, need / jnp.maximum(w, 1e-3), -jnp.inf), axis=1)
 
-    first = table(problem.start, problem.xs[0], True)
-    last = table(problem.target, problem.xs[n - 1], False)
+    if problem.planes == "x":
+        first = table(problem.start, jnp.full((ny,), problem.xs[0]), y, True)
+        last = table(problem.target, jnp.full((ny,), problem.xs[n - 1]), y, False)
+        inv = (ny - 1) / jnp.maximum(y_hi - y_lo, 1e-6)
+        return EndAltitudes(first, last, y_lo, inv)
+    # "st" frame: the first and last planes have their own v intervals.
+    v_lo, v_hi = problem.lower[n - 1], problem.upper[n - 1]
+    v = v_lo + (v_hi - v_lo) * jnp.linspace(0.0, 1.0, ny, dtype=jnp.float32)
+    first = table(problem.start, *frame_xy(problem, problem.xs[0], y), True)
+    last = table(problem.target, *frame_xy(problem, problem.xs[n - 1], v), False)
     inv = (ny - 1) / jnp.maximum(y_hi - y_lo, 1e-6)
-    return EndAltitudes(first, last, y_lo, inv)
+    inv_last = (ny - 1) / jnp.maximum(v_hi - v_lo, 1e-6)
+    return EndAltitudes(first, last, y_lo, inv, v_lo, inv_last)

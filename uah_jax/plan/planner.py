@@ -15,7 +15,9 @@ Table 4 / sec. 5). Optional, all off by default:
   ``problem`` (e.g. the exact :meth:`~uah_jax.Forecast.field`).
 
 Every reported cost is the exact J (eq. 19) on ``problem``, and every exact evaluation
-counts in ``n_evals``, whichever problem it was made on. ``docs/model.md`` ("Planner
+counts in ``n_evals``, whichever problem it was made on. The planner works in either
+frame of the planes (:func:`~uah_jax.make_problem`'s ``planes``, docs/model.md §2.2): the
+encodings, the repair and the verdict read the decoded map points. ``docs/model.md`` ("Planner
 extensions") gives the measurements behind each default.
 
 References:
