@@ -3,6 +3,7 @@
 from uah_jax import geo, mission, optim, plot, scenarios, study, testfns
 from uah_jax._cache import enable_compilation_cache
 from uah_jax.cost import (
+    PLANES,
     CostTerms,
     Problem,
     cost_terms,
@@ -10,11 +11,13 @@ from uah_jax.cost import (
     make_problem,
     path_cost,
     path_objective,
+    path_to_e,
     smooth_cost_terms,
     smooth_path_cost,
     smooth_path_objective,
     straight_line,
 )
+from uah_jax.defaults import WorldDefaults, defaults_for
 from uah_jax.geo import Geo, export
 from uah_jax.mission import Mission, evaluate_plans, fly
 from uah_jax.plan import Assessment, PlanResult, assess, assess_many, plan_path, plan_paths
@@ -55,5 +58,5 @@ __all__ = [
     "Assessment", "assess", "assess_many", "PlanResult", "plan_path", "plan_paths",
     "mission", "fly", "Mission", "evaluate_plans",
     "geo", "Geo", "export", "NoFlyZone", "PolygonField", "StackedField", "scenario_field",
-    "enable_compilation_cache",
+    "enable_compilation_cache", "defaults_for", "WorldDefaults", "PLANES", "path_to_e",
 ]

@@ -95,8 +95,9 @@ def test_stationary_threat_reproduces_static_field(key):
     assert dg.shape == ds.shape == (2, 500)
     assert float(jnp.max(jnp.abs(jnp.sqrt(dg) - jnp.sqrt(ds)))) <= sc.cell_km
     np.testing.assert_allclose(np.asarray(hg), np.asarray(hs), atol=0.1)
-    # With the default diffusion the zone is a disc of a few km around the threat.
-    fcd = uah_jax.forecast(key, sc, horizon_h=0.2, particles=16)
+    # With a 2 km diffusion the zone is a disc of a few km around the threat (the
+    # derived sigma of stopped threats is 0: their position is known).
+    fcd = uah_jax.forecast(key, sc, horizon_h=0.2, particles=16, sigma=2.0)
     dd, _ = fcd.field().sample(x, y, t)
     gap = np.sqrt(np.asarray(ds)) - np.sqrt(np.asarray(dd))
     assert gap.min() >= -0.05 and gap.max() <= 3 * 2.0 + sc.cell_km

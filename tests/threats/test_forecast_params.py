@@ -133,7 +133,7 @@ def test_vmap_over_sigma_with_a_static_bound(key):
     (dict(colour=1), "accepted: .*coverage"),
     (dict(coverage=1.5), "coverage"),
     (dict(sigma=-1.0), "sigma"),
-    (dict(sigma=3.0, max_sigma=2.0), "max_sigma"),
+    (dict(sigma=3.0, max_sigma=0.5), "max_sigma"),  # widest slice 3 sqrt(0.1) = 0.95 km
     (dict(obs_sigma_km=-0.1), "obs_sigma_km"),
     (dict(flat_deg=80.0), "flat_deg"),
     (dict(sigma_growth="log"), "sigma_growth"),
@@ -142,6 +142,15 @@ def test_vmap_over_sigma_with_a_static_bound(key):
 def test_option_validation(kw, match, key):
     with pytest.raises(ValueError, match=match):
         uah_jax.forecast(key, flat(TWO), horizon_h=0.1, **kw)
+
+
+def test_max_sigma_bounds_the_widest_slice(key):
+    """``max_sigma`` bounds the widest slice's width, not ``sigma``: over 0.1 h with the
+    square-root growth, sigma = 3 km is at most 3 sqrt(0.1) = 0.95 km wide."""
+    fc = uah_jax.forecast(key, flat(TWO), horizon_h=0.1, sigma=3.0, max_sigma=1.0, **SMALL)
+    assert np.all(np.isfinite(np.asarray(fc.tau)))
+    with pytest.raises(ValueError, match="its widest slice is 0.9"):
+        uah_jax.forecast(key, flat(TWO), horizon_h=0.1, sigma=3.0, max_sigma=0.9, **SMALL)
 
 
 # -- kernel width over time ---------------------------------------------------------------
@@ -167,10 +176,12 @@ def test_stationary_threat_matches_static_field_at_t0_with_default_sigma(key):
     y = jnp.asarray(rng.uniform(0, 60, 400), jnp.float32)
     t = jnp.zeros(400, jnp.float32)
     ds = np.sqrt(np.asarray(uah_jax.static_field(sc).sample(x, y, t)[0]))
-    fc = uah_jax.forecast(key, sc, horizon_h=0.2, **SMALL)  # sigma=2, sigma_growth="sqrt"
+    # sigma given: derived from the threats' speed it would be 0 for this stopped one.
+    assert uah_jax.defaults_for(sc).sigma == 0.0
+    fc = uah_jax.forecast(key, sc, horizon_h=0.2, sigma=2.0, **SMALL)  # sigma_growth="sqrt"
     dg = np.sqrt(np.asarray(fc.field().sample(x, y, t)[0]))
     assert np.abs(dg - ds).max() <= sc.cell_km
-    old = uah_jax.forecast(key, sc, horizon_h=0.2, sigma_growth="none", **SMALL)
+    old = uah_jax.forecast(key, sc, horizon_h=0.2, sigma=2.0, sigma_growth="none", **SMALL)
     do = np.sqrt(np.asarray(old.field().sample(x, y, t)[0]))
     assert (ds - do).max() >= 3.0  # a fixed 2 km kernel makes the threat a ~5 km disc
 

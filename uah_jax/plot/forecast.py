@@ -437,8 +437,16 @@ def forecast_figures(scenario, forecast, out_dir, *, n_times=5, n_tracks=25, dpi
     """
     plt = pyplot()
     os.makedirs(out_dir, exist_ok=True)
-    extent = map_extent(scenario)
-    heights = np.asarray(scenario.heights(), np.float64)
+    # The forecast's own grid (coarser than the terrain's on a fine DEM, and then up to
+    # a cell past the map's edge): the relief is drawn on it too, so every layer agrees.
+    from uah_jax.threats.forecast import forecast_grid
+
+    cell = float(np.asarray(getattr(forecast, "cell_km", scenario.cell_km)))
+    if abs(cell - scenario.cell_km) <= 1e-6 * scenario.cell_km:
+        extent, heights = map_extent(scenario), np.asarray(scenario.heights(), np.float64)
+    else:
+        extent = forecast.extent
+        heights = np.asarray(forecast_grid(scenario, cell).heights, np.float64)
     kinds = [t.kind for t in scenario.threats]
     k = len(kinds)
     active = np.asarray(forecast.active)[:k]

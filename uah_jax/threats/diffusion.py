@@ -34,7 +34,12 @@ import numpy as np
 
 from uah_jax._checks import check_float, check_optional_int, is_tracer
 
-__all__ = ["diffusion_kernel", "diffuse", "kernel_radius", "slice_kernels", "SIGMA_GROWTH"]
+__all__ = ["diffusion_kernel", "diffuse", "kernel_radius", "slice_kernels", "sigma_factors",
+           "SIGMA_GROWTH", "DIRECT_TAPS"]
+
+#: Largest kernel (number of weights) :func:`diffuse` applies directly; wider ones go
+#: through an FFT (a 21 x 21 kernel: the paper's maps use 13 x 13 and smaller).
+DIRECT_TAPS = 441
 
 #: The kernel-width schedules of a forecast (its ``sigma_growth`` option):
 #: ``"sqrt"``: ``sigma_t = sigma · min(sqrt((t - t0) / 1 h), 1)``; ``"none"``: ``sigma``.
@@ -118,7 +123,7 @@ def _traced_kernels(cell_km, mu, sigma, radius: int, truncate, normalize: bool):
     return g
 
 
-def _sigma_factors(n_slices: int, dt_h: float, growth: str) -> np.ndarray:
+def sigma_factors(n_slices: int, dt_h: float, growth: str) -> np.ndarray:
     """``sigma_t / sigma`` per slice: ``min(sqrt((t - t0) / 1 h), 1)`` or 1."""
     if growth == "none":
         return np.ones(n_slices)
@@ -134,7 +139,7 @@ def _concrete_kernels(cell_km, mu, sigma, n_slices, dt_h, radius, truncate, norm
         out = diffusion_kernel(cell_km, mu, sigma, **kw)
     else:
         out = np.stack([diffusion_kernel(cell_km, mu, sigma * f, **kw)
-                        for f in _sigma_factors(n_slices, dt_h, growth)])
+                        for f in sigma_factors(n_slices, dt_h, growth)])
     out.setflags(write=False)
     return out
 
@@ -153,7 +158,7 @@ def slice_kernels(cell_km: float, mu, sigma, n_slices: int, dt_h: float, *, radi
         return jnp.asarray(_concrete_kernels(float(cell_km), float(mu), float(sigma),
                                              int(n_slices), float(dt_h), int(radius),
                                              float(truncate), bool(normalize), growth))
-    fac = _sigma_factors(n_slices, dt_h, growth)
+    fac = sigma_factors(n_slices, dt_h, growth)
     sig = jnp.asarray(sigma, jnp.float32)
     if growth == "none":
         return _traced_kernels(cell_km, mu, sig, radius, truncate, normalize)
@@ -166,8 +171,11 @@ def diffuse(grids, kernel, *, normalize: bool = True):
     (or, per grid, with ``kernel [..., k, k]`` whose leading axes match the trailing batch
     axes of ``grids``, e.g. one kernel per time slice).
 
-    Zero padding at the edge ("same" output size), computed as a sum of shifted, weighted
-    copies (one fused loop; XLA's CPU convolution is far slower for these tiny kernels).
+    Zero padding at the edge ("same" output size). Kernels of up to
+    :data:`DIRECT_TAPS` weights are computed as a sum of shifted, weighted copies (one
+    fused loop; XLA's CPU convolution is far slower for these tiny kernels); larger ones
+    (a fine forecast grid, a wide ``sigma``) by FFT, whose work does not grow with the
+    kernel (float32 round-off, ~1e-7 of the mass; negative round-off is clipped to 0).
     With ``normalize`` each output grid is rescaled to the mass of its input grid (see
     module docstring).
 
@@ -186,6 +194,8 @@ def diffuse(grids, kernel, *, normalize: bool = True):
                          f"of `grids` {grids.shape[:nb]}")
     rh, rw = kh // 2, kw // 2
     h, w = grids.shape[-2:]
+    if kh * kw > DIRECT_TAPS:
+        return _diffuse_fft(grids, kernel, normalize)
     xp = jnp.pad(grids, [(0, 0)] * nb + [(rh, rh), (rw, rw)])
     wshape = (1,) * (nb - len(lead)) + lead + (1, 1)
     out = None
@@ -196,8 +206,24 @@ def diffuse(grids, kernel, *, normalize: bool = True):
             wt = kernel[a, b] if not lead else kernel[..., a, b].reshape(wshape)
             piece = wt * xp[..., oi:oi + h, oj:oj + w]
             out = piece if out is None else out + piece
-    if normalize:
-        m_in = jnp.sum(grids, axis=(-2, -1), keepdims=True)
-        m_out = jnp.sum(out, axis=(-2, -1), keepdims=True)
-        out = out * jnp.where(m_out > 0, m_in / jnp.where(m_out > 0, m_out, 1.0), 0.0)
-    return out
+    return _renormalized(grids, out) if normalize else out
+
+
+def _renormalized(grids, out):
+    m_in = jnp.sum(grids, axis=(-2, -1), keepdims=True)
+    m_out = jnp.sum(out, axis=(-2, -1), keepdims=True)
+    return out * jnp.where(m_out > 0, m_in / jnp.where(m_out > 0, m_out, 1.0), 0.0)
+
+
+def _diffuse_fft(grids, kernel, normalize: bool):
+    """:func:`diffuse` by FFT: the full linear convolution on a ``[h + kh - 1, w + kw -
+    1]`` grid (no wrap-around), cropped to the "same" window."""
+    kh, kw = kernel.shape[-2:]
+    h, w = grids.shape[-2:]
+    shape = (h + kh - 1, w + kw - 1)
+    fg, fk = jnp.fft.rfft2(grids, s=shape), jnp.fft.rfft2(kernel, s=shape)
+    fk = fk.reshape((1,) * (fg.ndim - fk.ndim) + fk.shape)  # per-grid kernels: trailing axes
+    full = jnp.fft.irfft2(fg * fk, s=shape)
+    out = jnp.maximum(full[..., kh // 2:kh // 2 + h, kw // 2:kw // 2 + w], 0.0)
+    out = out.astype(jnp.float32)
+    return _renormalized(grids, out) if normalize else out

@@ -35,7 +35,11 @@ from uah_jax.scenario import THREAT_KINDS, Scenario
 from uah_jax.threats.field import static_field
 from uah_jax.threats.forecast.api import add_table, default_horizon, refresh_zones
 from uah_jax.threats.forecast.config import ForecastOptions, split_options
-from uah_jax.threats.forecast.inputs import PreparedForecast, prepare_forecast
+from uah_jax.threats.forecast.inputs import (
+    PreparedForecast,
+    prepare_forecast,
+    resolve_options,
+)
 from uah_jax.threats.motion import ThreatState
 from uah_jax.threats.polygons import polygon_field, stack_fields
 from uah_jax.threats.slots import ThreatSlots, threat_slots
@@ -96,7 +100,9 @@ class ThreatPicture:
         scenario: the :class:`~uah_jax.Scenario`.
         horizon_h: the forecast's horizon, h (every observation forecasts this far, so
             the compiled programs keep their shapes).
-        options: the :func:`uah_jax.forecast` options (flat dict, validated).
+        options: the :func:`uah_jax.forecast` options (flat dict, validated), with the
+            world-dependent ones the caller left unset derived from the scenario
+            (:func:`uah_jax.defaults_for`).
         split: the same options sorted by where they act
             (:class:`~uah_jax.threats.forecast.config.ForecastOptions`).
         prepared: the forecast's observation-independent inputs, built once
@@ -186,13 +192,27 @@ class ThreatPicture:
             raise ValueError("complete the view (ThreatPicture.complete) before its table")
         cfg, _, host = self.split
         fc = add_table(view.forecast, self.scenario, distance_rows=cfg.distance_rows,
-                       field_dtype=cfg.field_dtype, check=host.check)
+                       field_dtype=cfg.field_dtype, check=host.check,
+                       grid_cell_km=host.grid_cell_km)
         return view._replace(forecast=fc,
                              field=jax.block_until_ready(self._with_zones(fc.field())))
 
     def for_planning(self, view: PictureView) -> PictureView:
         """``with_table(complete(view))``: the view a plan is made against."""
         return self.with_table(self.complete(view))
+
+    def health(self, view: PictureView) -> tuple[bool, bool]:
+        """``(fits, exact)`` of a view's forecast: every active cloud fit its crop
+        (``Forecast.fits``), every zone its distance rows (``Forecast.exact``; ``True``
+        before the table); ``(True, True)`` for a static picture. One small
+        device-to-host read: what the mission driver reports once per mission instead of
+        a warning per forecast."""
+        fc = view.forecast
+        if fc is None:
+            return True, True
+        fits, exact = jax.device_get((jnp.all(fc.fits | ~fc.active[:, None]),
+                                      True if fc.exact is None else jnp.all(fc.exact)))
+        return bool(fits), bool(exact)
 
     def margins(self, view: PictureView, points, times) -> np.ndarray:
         """``[K + Z, P]`` float64 km: ``d_b - R_max`` of every threat and zone at
@@ -246,8 +266,10 @@ def threat_picture(scenario: Scenario, kind: str = "forecast", *,
     for bad in ("horizon_h", "t0", "states"):
         if bad in opts:
             raise ValueError(f"`forecast_options` must not set {bad!r} (the driver does)")
-    split = split_options(opts)  # validates every option now, naming it
+    split_options(opts)  # validates the caller's options now, naming them
     horizon = default_horizon(scenario) if horizon_h is None else float(horizon_h)
+    opts = resolve_options(scenario, horizon, opts)
+    split = split_options(opts)
     slots = threat_slots(scenario)
     zones = polygon_field(scenario) if scenario.zones else None
     radius = np.concatenate([np.asarray(slots.radius, np.float64),

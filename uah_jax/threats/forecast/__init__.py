@@ -24,8 +24,11 @@ out in the order the data flows:
 default ``speed_model="recover"`` and Table 3's threats, at most ~45 km across on Map 1
 and ~75 km on Map 2 over their default horizons), so the occupancy, diffusion and zone
 stages work on a ``crop_cells × crop_cells`` window of the grid placed on the cloud (the
-rest of the grid is exactly 0); only the distance field covers the whole map. The
-defaults (64 cells, 48 distance rows) hold the presets' clouds and zones. If a cloud
+rest of the grid is exactly 0); only the distance field covers the whole map. Unless
+given, the crops and distance rows are sized from the threats' speeds, the horizon and
+the kernel (:func:`uah_jax.defaults_for`, ``docs/model.md`` §11: 83 and 63 cells on Map 1).
+So are the slice ``dt_h``, ``sigma`` and the grid: on a fine DEM the forecast runs on
+every f-th terrain node (``grid_cell_km``, :func:`forecast_grid`). If a cloud
 plus the kernel does not fit its crop, the particles outside are moved to the crop's
 border (``Forecast.fits`` is ``False`` there and :func:`forecast` warns): raise
 ``crop_cells``. The dense ``[K, S, H, W]`` arrays (``prob``, ``zones``, ``occupancy``,
@@ -63,11 +66,14 @@ from uah_jax.threats.forecast.config import (
     split_options,
 )
 from uah_jax.threats.forecast.inputs import (
+    WORLD_OPTIONS,
     ForecastInputs,
     PreparedForecast,
+    forecast_grid,
     forecast_inputs,
     forecast_inputs_at,
     prepare_forecast,
+    resolve_options,
 )
 from uah_jax.threats.forecast.result import Forecast
 from uah_jax.threats.forecast.stages import (
@@ -79,7 +85,8 @@ from uah_jax.threats.forecast.stages import (
 )
 
 __all__ = ["forecast", "forecast_zones", "refresh_zones", "add_table", "default_horizon",
-           "PreparedForecast", "prepare_forecast", "forecast_inputs_at",
+           "PreparedForecast", "prepare_forecast", "forecast_inputs_at", "forecast_grid",
+           "resolve_options", "WORLD_OPTIONS",
            "ForecastConfig", "ForecastParams", "HostOptions", "ForecastOptions",
            "split_options", "OPTION_NAMES", "ForecastInputs", "forecast_inputs", "Forecast",
            "simulate", "crop_origins", "occupancy_crops", "zones_stage", "table_stage"]

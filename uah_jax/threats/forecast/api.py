@@ -17,6 +17,7 @@ from uah_jax.threats.forecast.inputs import (
     ForecastInputs,
     PreparedForecast,
     default_horizon,
+    forecast_grid,
     forecast_inputs,
     forecast_inputs_at,
 )
@@ -102,17 +103,23 @@ def forecast_zones(key, scenario: Scenario, t0: float = 0.0, horizon_h: float | 
     return _run(key, scenario, t0, horizon_h, states, options, table=False, live_h=live_h)
 
 
-def add_table(fc: Forecast, scenario: Scenario, *, distance_rows: int = 48,
-              field_dtype: str = "float32", check: bool = True) -> Forecast:
+def add_table(fc: Forecast, scenario: Scenario, *, distance_rows: int | None = None,
+              field_dtype: str = "float32", check: bool = True,
+              grid_cell_km: float | None = None) -> Forecast:
     """The forecast ``fc`` (from :func:`forecast_zones`) with its distance table and
-    ``exact`` flags (``docs/model.md`` §4.5–4.6); give the ``distance_rows`` and
-    ``field_dtype`` the zones were forecast with (the defaults are :func:`forecast`'s).
+    ``exact`` flags (``docs/model.md`` §4.5–4.6); give the ``distance_rows``,
+    ``field_dtype`` and ``grid_cell_km`` the zones were forecast with (``None``: 3/4 of
+    the crop, as the derived default, and the forecast's own grid, read from
+    ``fc.cell_km``).
     """
     crop = fc.zone_crop.shape[-1]
-    cfg = ForecastConfig(distance_rows=min(int(distance_rows), crop), crop_cells=crop,
+    rows = int(math.ceil(0.75 * crop)) if distance_rows is None else int(distance_rows)
+    cfg = ForecastConfig(distance_rows=min(rows, crop), crop_cells=crop,
                          field_dtype=field_dtype)
     check_bool("check", check)
-    table, exact = table_stage(fc.zone_crop, fc.origin, scenario.terrain_model(),
+    if grid_cell_km is None and not is_tracer(fc.cell_km):
+        grid_cell_km = float(fc.cell_km)
+    table, exact = table_stage(fc.zone_crop, fc.origin, forecast_grid(scenario, grid_cell_km),
                                rows=cfg.distance_rows, field_dtype=cfg.field_dtype)
     out = fc._replace(table=table, exact=exact)
     if check and not any(is_tracer(leaf) for leaf in jax.tree.leaves(out)):
@@ -153,12 +160,13 @@ def _run(key, scenario, t0, horizon_h, states, options, *, table: bool, live_h) 
 def _run_inputs(key, p: ForecastInputs, scenario, t0, *, table: bool, live_h,
                 stacklevel: int = 4) -> Forecast:
     cfg, fp, host = p.options
-    terrain = scenario.terrain_model()
+    terrain = forecast_grid(scenario, host.grid_cell_km)
     h, w = terrain.heights.shape
     if p.kernel.shape[-1] > min(cfg.crop_cells, h, w):
         raise ValueError(f"`crop_cells` (={cfg.crop_cells}) must be >= the diffusion kernel's "
-                         f"size ({p.kernel.shape[-1]} cells for sigma up to "
-                         f"{host.max_sigma if host.max_sigma is not None else fp.sigma} km)")
+                         f"size ({p.kernel.shape[-1]} cells of {float(terrain.cell_km):g} km "
+                         f"for sigma up to {host.max_sigma} km): raise `crop_cells` or "
+                         "`grid_cell_km`, or leave them to the scenario's defaults")
     f32 = lambda v: v if is_tracer(v) else jnp.float32(v)  # noqa: E731
     args = (key, p.init, p.step_params, terrain, p.kernel, f32(fp.coverage),
             f32(fp.obs_sigma_km), f32(t0), p.radius, p.kind, p.active)

@@ -52,9 +52,12 @@ class ForecastConfig:
         normalize_kernel: ``True``: the kernel sums to 1 and each slice keeps its mass;
             ``False``: the paper's raw kernel (eq. 17).
         crop_cells: side of the window that holds a cloud's histogram, diffusion and
-            zone (see :mod:`uah_jax.threats.forecast`); clipped to the grid.
+            zone (see :mod:`uah_jax.threats.forecast`); clipped to the grid. The forecast
+            entry points size it from the scenario when not given
+            (:func:`uah_jax.defaults_for`); the dataclass default is the old constant.
         distance_rows: rows of the distance column pass; distances are exact when a
-            zone spans at most this many rows (``Forecast.exact``); <= ``crop_cells``.
+            zone spans at most this many rows (``Forecast.exact``); <= ``crop_cells``
+            (derived: 3/4 of the crop).
         field_dtype: ``"float32"`` (default) or ``"float16"``, storage of the table
             (float16 halves its memory; on CPU its reads are slower, as the conversion
             runs inside XLA's gather loop).
@@ -84,7 +87,11 @@ class ForecastParams(NamedTuple):
 
     Attributes:
         coverage: mass fraction held by a no-fly zone, in (0, 1] (default 0.95).
-        sigma: diffusion standard deviation, km (eq. 17; default 2); 0 = no diffusion.
+        sigma: diffusion standard deviation, km (eq. 17): the threats' position
+            uncertainty one hour after the observation (it grows as the square root of
+            the elapsed time, ``sigma_growth``); derived from the threats' mean speed
+            when not given (:func:`uah_jax.defaults_for`: 2 km on the paper's maps);
+            0 = no diffusion.
         mu: diffusion error mean, km (eq. 17; default 0).
         flat_deg: slope (degrees) at or below which terrain counts as flat (eqs. 10–11);
             below the smallest max slope of the scenario's threat types.
@@ -108,12 +115,20 @@ class HostOptions:
     """The options read on the host, before the programs run (frozen).
 
     Attributes:
-        dt_h: motion step = slice interval, h (default 2 simulated minutes); with the
-            horizon it sets the number of slices ``S``.
+        dt_h: motion step = slice interval, h; with the horizon it sets the number of
+            slices ``S``. The forecast entry points derive it from the scenario when it is
+            not given (:func:`uah_jax.defaults_for`: 2 simulated minutes on the paper's
+            maps); the dataclass default is the paper's 2 minutes.
+        grid_cell_km: node spacing of the forecast's grid, km: a whole multiple of the
+            terrain's ``cell_km`` (the grid takes every f-th terrain node and covers the
+            map, its last row and column up to one cell past the map's edge); ``None``:
+            the terrain's own grid. Derived from the scenario when not given (at most
+            :data:`uah_jax.defaults.FORECAST_NODES` nodes a side).
         truncate: kernel radius in sigmas (3): weights at ``l > truncate · sigma_t`` are 0.
-        max_sigma: static bound on ``sigma`` (km) that sets the kernel's array size,
-            ``2 floor(truncate · max_sigma / cell) + 1``; ``None``: the given ``sigma``
-            (must then be concrete). Give it to sweep or ``vmap`` over ``sigma``.
+        max_sigma: static bound on the widest slice's width (km) that sets the
+            kernel's array size, ``2 floor(truncate · max_sigma / cell) + 1``; ``None``:
+            the given ``sigma``'s widest slice (``sigma`` must then be concrete). Give it
+            to sweep or ``vmap`` over ``sigma``.
         sigma_growth: ``"sqrt"`` (default): the kernel width grows with the elapsed
             time, ``sigma_t = sigma · min(sqrt((t - t0) / 1 h), 1)``, no diffusion at
             ``t0``; ``"none"``: ``sigma`` at every slice (eq. 17 as printed).
@@ -129,6 +144,7 @@ class HostOptions:
     """
 
     dt_h: float = 2.0 / 60.0
+    grid_cell_km: float | None = None
     truncate: float = 3.0
     max_sigma: float | None = None
     sigma_growth: str = "sqrt"
@@ -140,6 +156,8 @@ class HostOptions:
 
     def __post_init__(self):
         check_float("dt_h", self.dt_h, 0.0, lo_open=True)
+        if self.grid_cell_km is not None:
+            check_float("grid_cell_km", self.grid_cell_km, 0.0, lo_open=True)
         check_float("truncate", self.truncate, 0.0, lo_open=True)
         if self.max_sigma is not None:
             check_float("max_sigma", self.max_sigma, 0.0)

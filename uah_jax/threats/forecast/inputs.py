@@ -9,6 +9,7 @@ interval.
 
 from __future__ import annotations
 
+import functools
 import math
 from typing import NamedTuple
 
@@ -17,14 +18,20 @@ import jax.numpy as jnp
 import numpy as np
 
 from uah_jax._checks import check_float, check_number, is_tracer
+from uah_jax.defaults import WorldDefaults, defaults_for
 from uah_jax.scenario import Scenario
-from uah_jax.threats.diffusion import kernel_radius, slice_kernels
+from uah_jax.terrain import Terrain
+from uah_jax.threats.diffusion import kernel_radius, sigma_factors, slice_kernels
 from uah_jax.threats.forecast.config import ForecastOptions, split_options
 from uah_jax.threats.motion import StepParams, ThreatState, _step_params_np, initial_states
 from uah_jax.threats.slots import threat_slots
 
 __all__ = ["ForecastInputs", "PreparedForecast", "forecast_inputs", "prepare_forecast",
-           "forecast_inputs_at", "default_horizon"]
+           "forecast_inputs_at", "default_horizon", "resolve_options", "forecast_grid",
+           "WORLD_OPTIONS"]
+
+#: The forecast options :func:`resolve_options` derives from the scenario when unset.
+WORLD_OPTIONS = ("dt_h", "grid_cell_km", "sigma", "max_sigma", "crop_cells", "distance_rows")
 
 
 class ForecastInputs(NamedTuple):
@@ -58,6 +65,57 @@ def default_horizon(scenario: Scenario) -> float:
     return 1.5 * math.hypot(tx - sx, ty - sy) / scenario.uah.speed_kmh
 
 
+def resolve_options(scenario: Scenario, horizon_h: float | None, options) -> dict:
+    """``options`` with every unset (missing or ``None``) option of :data:`WORLD_OPTIONS`
+    derived from the scenario by :func:`uah_jax.defaults_for` (``docs/model.md`` §11);
+    the given ones are kept and feed the later rules. A traced ``sigma`` keeps
+    ``max_sigma`` unset (it must then be given: it sets the kernel's static size).
+    """
+    opts = dict(options)
+    if not scenario.threats:
+        return opts
+    names = {f.name for f in WorldDefaults.__dataclass_fields__.values()}
+    given = {k: v for k, v in opts.items() if (k in names or k in ("truncate", "sigma_growth"))
+             and v is not None and not is_tracer(v)}
+    traced_sigma = is_tracer(opts.get("sigma"))
+    if traced_sigma and opts.get("max_sigma") is not None:
+        given["sigma"] = opts["max_sigma"]  # the rules read the widest width
+    d = defaults_for(scenario, horizon_h=horizon_h, **given)
+    for name in WORLD_OPTIONS:
+        if opts.get(name) is None and not (traced_sigma and name in ("sigma", "max_sigma")):
+            opts[name] = getattr(d, name)
+    return opts
+
+
+def forecast_grid(scenario: Scenario, grid_cell_km: float | None = None) -> Terrain:
+    """The forecast's grid as a :class:`~uah_jax.Terrain`: every f-th node of the
+    scenario's terrain, ``f = grid_cell_km / cell_km`` (a whole number), in rows and
+    columns enough to cover the map (nodes past its edge repeat the edge's heights);
+    the terrain itself for ``None`` or ``f = 1``.
+
+    Raises:
+        ValueError: ``grid_cell_km`` not a whole multiple of the terrain's cell.
+    """
+    cell = float(scenario.cell_km)
+    f = 1.0 if grid_cell_km is None else float(grid_cell_km) / cell
+    fi = int(round(f))
+    if fi < 1 or abs(f - fi) > 1e-6 * max(1.0, f):
+        raise ValueError(f"`grid_cell_km` (={grid_cell_km!r}) must be a whole multiple of "
+                         f"the terrain's cell_km ({cell} km)")
+    return _subsampled(scenario, fi)
+
+
+@functools.lru_cache(maxsize=16)
+def _subsampled(scenario: Scenario, f: int) -> Terrain:
+    if f == 1:
+        return scenario.terrain_model()
+    h = scenario.heights()
+    rows = np.minimum(np.arange(-(-(h.shape[0] - 1) // f) + 1) * f, h.shape[0] - 1)
+    cols = np.minimum(np.arange(-(-(h.shape[1] - 1) // f) + 1) * f, h.shape[1] - 1)
+    x0, _, y0 = scenario.bounds[:3]
+    return Terrain.from_array(h[np.ix_(rows, cols)], scenario.cell_km * f, x0, y0)
+
+
 class PreparedForecast(NamedTuple):
     """The part of a forecast's inputs that depends on the scenario, the horizon and the
     options only — not on ``t0`` or the observed states — so a caller that forecasts
@@ -84,18 +142,23 @@ class PreparedForecast(NamedTuple):
 
 def prepare_forecast(scenario: Scenario, horizon_h: float | None = None,
                      **options) -> PreparedForecast:
-    """The observation-independent inputs of a forecast (:class:`PreparedForecast`).
+    """The observation-independent inputs of a forecast (:class:`PreparedForecast`); the
+    options the caller leaves unset are derived from the scenario
+    (:func:`resolve_options`).
 
     Raises:
         ValueError: as :func:`forecast_inputs`, except the checks of ``t0`` and
             ``states``.
     """
-    opts = split_options(options)
-    cfg, fp, host = opts
+    split_options(options)  # the caller's own options, checked before any derivation
     if not isinstance(scenario, Scenario):
         raise TypeError(f"`scenario` (={scenario!r}) must be a Scenario")
     horizon = check_float("horizon_h", default_horizon(scenario) if horizon_h is None
                           else horizon_h, 0.0, lo_open=True)
+    opts = split_options(resolve_options(scenario, horizon, options))
+    cfg, fp, host = opts
+    grid = forecast_grid(scenario, host.grid_cell_km)
+    gcell = float(grid.cell_km)
     n_slices = int(math.ceil(horizon / host.dt_h - 1e-9)) + 1
     slots = threat_slots(scenario, host.pad_to)
     k = slots.size
@@ -107,20 +170,23 @@ def prepare_forecast(scenario: Scenario, horizon_h: float | None = None,
         raise ValueError(f"`flat_deg` (={fp.flat_deg!r}) must be in [0, {min_max_slope}) "
                          "(the smallest max slope of the types)")
     sigma_c = None if is_tracer(fp.sigma) else float(fp.sigma)
+    widest = (None if sigma_c is None else
+              sigma_c * float(np.max(sigma_factors(n_slices, host.dt_h, host.sigma_growth))))
     if host.max_sigma is None:
         if sigma_c is None:
             raise ValueError("`max_sigma` (=None) must be given when `sigma` is traced "
                              "(it sets the kernel's static size)")
-        max_sigma = sigma_c
+        max_sigma = widest
     else:
         max_sigma = float(host.max_sigma)
-        if sigma_c is not None and sigma_c > max_sigma:
-            raise ValueError(f"`sigma` (={fp.sigma!r}) must be <= `max_sigma` (={max_sigma})")
+        if widest is not None and widest > max_sigma * (1 + 1e-9):
+            raise ValueError(f"`sigma` (={fp.sigma!r}) must give slices no wider than "
+                             f"`max_sigma` (={max_sigma}); its widest slice is {widest:.6g} km")
     rows = tuple(_step_params_np(slots.motion[i], int(slots.intention[i]), dt=host.dt_h,
                                  t_total=1.0, slope_block=host.slope_block,
                                  speed_model=host.speed_model) for i in range(k))
-    r = kernel_radius(scenario.cell_km, max_sigma, host.truncate)
-    kernel = slice_kernels(scenario.cell_km, fp.mu, fp.sigma, n_slices, host.dt_h, radius=r,
+    r = kernel_radius(gcell, max_sigma, host.truncate)
+    kernel = slice_kernels(gcell, fp.mu, fp.sigma, n_slices, host.dt_h, radius=r,
                            truncate=host.truncate, normalize=cfg.normalize_kernel,
                            growth=host.sigma_growth)
     return PreparedForecast(scenario, opts, n_slices, slots, rows, kernel)
@@ -148,7 +214,8 @@ def forecast_inputs_at(prepared: PreparedForecast, t0=0.0,
         flat = jnp.asarray(fp.flat_deg, f32) * f32(math.pi / 180.0)
     else:
         flat = jnp.asarray(math.radians(float(fp.flat_deg)), f32)
-    look = jnp.asarray(fp.lookahead_cells * scenario.cell_km, f32)
+    cell = float(forecast_grid(scenario, host.grid_cell_km).cell_km)
+    look = jnp.asarray(fp.lookahead_cells * cell, f32)
     active = jnp.asarray(slots.active)
     mobile = active & ~(host.hold_stopped & (init.speed == 0.0))
     bk = lambda a: jnp.broadcast_to(jnp.asarray(a, f32), (k,))  # noqa: E731

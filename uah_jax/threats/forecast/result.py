@@ -70,7 +70,16 @@ class Forecast(NamedTuple):
 
     @property
     def grid_shape(self) -> tuple[int, int]:
+        """``(H, W)`` nodes of the forecast's grid (needs the table)."""
         return tuple(self.table.shape[:2])
+
+    @property
+    def extent(self) -> tuple[float, float, float, float]:
+        """``(x_min, x_max, y_min, y_max)`` km of the grid's nodes (needs the table):
+        the map's, or up to one cell more on a grid coarser than the terrain's."""
+        h, w = self.grid_shape
+        x0, y0, c = float(self.x_min), float(self.y_min), float(self.cell_km)
+        return (x0, x0 + (w - 1) * c, y0, y0 + (h - 1) * c)
 
     @property
     def prob(self):
