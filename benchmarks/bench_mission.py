@@ -3,6 +3,8 @@
     python benchmarks/bench_mission.py                      # full run
     python benchmarks/bench_mission.py --worlds 40          # more worlds per strategy
     python benchmarks/bench_mission.py --quick              # a smoke run
+    python benchmarks/bench_mission.py --battery --seeds 3  # the worlds that are not the paper's
+    python benchmarks/bench_mission.py --confirm --seeds 10 # the warning rule, crossing threats
 
 Per map:
 
@@ -15,6 +17,19 @@ Per map:
   R_max, fraction of worlds with any exposure), path length and compute time; the
   replanning strategies fly ``--worlds`` worlds one by one (with ``--predict-every``),
   the fixed plans are scored over ``--fixed-worlds`` worlds in one vmapped program.
+
+With ``--battery``: every world of :data:`uah_jax.scenarios.worlds.WORLDS` (due north,
+due west, 20 km at 50 m, a 600 km theatre, threats at 100–120 km/h, a 5 m island; the
+shared real DEM's island too when ``--dem`` names it) flown with every default for
+``--seeds`` seeds: wall time (compilation included in the first seed's), control steps,
+plans, replans, first-step replans, plan success and the true exposure, and the options
+:func:`uah_jax.defaults_for` chose. Written to ``benchmarks/results/bench_worlds.json``.
+
+With ``--confirm``: :func:`uah_jax.scenarios.worlds.crossing` (Map 1 with threats
+driving across the corridor) flown with ``warn_confirm=1`` (a warning at the first
+conflict) and 2 (the default: two checks in a row) on the same ``--seeds`` worlds:
+replans, replans at the first control step, plan success and true exposure. Written to
+``benchmarks/results/bench_confirm.json``.
 
 Prints tables and writes ``benchmarks/results/bench_mission.json``.
 """
@@ -35,6 +50,70 @@ from uah_jax.mission import compare_strategies, fly, world_keys
 from uah_jax.study.timing import machine, timed, write_json
 
 RESULTS = os.path.join(os.path.dirname(__file__), "results", "bench_mission.json")
+WORLDS_RESULTS = os.path.join(os.path.dirname(__file__), "results", "bench_worlds.json")
+CONFIRM_RESULTS = os.path.join(os.path.dirname(__file__), "results", "bench_confirm.json")
+
+
+def confirm_rows(seeds: int) -> dict:
+    """``warn_confirm`` 1 against 2 on the crossing world (see the module docstring)."""
+    from uah_jax.scenarios import worlds
+
+    sc = worlds.crossing()
+    out = {}
+    for confirm in (1, 2):
+        runs = []
+        for seed in range(seeds):
+            m = fly(jax.random.key(seed), sc, world_key=world_keys(seed, 1)[0],
+                    warn_confirm=confirm)
+            step1 = sum(1 for p in m.plans[1:] if abs(p.t0_h - m.threat_t[1]) < 1e-12)
+            runs.append(dict(seed=seed, replans=m.n_replans, first_step_replans=step1,
+                             success=float(np.mean([p.success for p in m.plans])),
+                             exposure_min=m.exposure["time_h"] * 60))
+            sys.stderr.write(f"\rwarn_confirm={confirm}: seed {seed + 1}/{seeds}")
+            sys.stderr.flush()
+        out[confirm] = runs
+    sys.stderr.write("\n")
+    print(f"{'warn_confirm':<13}{'replans':>9}{'@step1':>8}{'success':>9}"
+          f"{'exposure min (mean)':>21}{'exposed worlds':>16}")
+    for confirm, runs in out.items():
+        r = lambda k, runs=runs: np.asarray([x[k] for x in runs], np.float64)  # noqa: E731
+        print(f"{confirm:<13}{r('replans').sum():>9.0f}{r('first_step_replans').sum():>8.0f}"
+              f"{r('success').mean():>9.0%}{r('exposure_min').mean():>21.3f}"
+              f"{(r('exposure_min') > 0).mean():>16.0%}")
+    return out
+
+
+def battery(seeds: int, dem: str | None, folder: str) -> dict:
+    """The battery's rows (see the module docstring)."""
+    from uah_jax.scenarios import worlds
+
+    builders = dict(worlds.WORLDS)
+    builders["island"] = lambda: worlds.island(None, folder)
+    if dem:
+        builders["island-dem"] = lambda: worlds.island(dem, folder)
+    rows = {}
+    print(f"{'world':<15}{'seed':>5}{'wall s':>8}{'steps':>7}{'plans':>7}{'replans':>8}"
+          f"{'@step1':>7}{'success':>8}{'exposure min':>13}")
+    for name, build in builders.items():
+        sc = build()
+        d = uah_jax.defaults_for(sc)
+        runs = []
+        for seed in range(seeds):
+            t = time.perf_counter()
+            m = fly(jax.random.key(seed), sc, world_key=world_keys(seed, 1)[0])
+            wall = time.perf_counter() - t
+            step1 = sum(1 for p in m.plans[1:] if abs(p.t0_h - m.threat_t[1]) < 1e-12)
+            run = dict(seed=seed, wall_s=wall, steps=int(len(m.threat_t) - 1),
+                       plans=len(m.plans), replans=m.n_replans, first_step_replans=step1,
+                       success=float(np.mean([p.success for p in m.plans])),
+                       exposure_min=m.exposure["time_h"] * 60, status=m.status)
+            runs.append(run)
+            print(f"{name:<15}{seed:>5}{wall:>8.1f}{run['steps']:>7}{run['plans']:>7}"
+                  f"{run['replans']:>8}{step1:>7}{run['success']:>8.0%}"
+                  f"{run['exposure_min']:>13.3f}")
+            sys.stdout.flush()
+        rows[name] = dict(defaults=d.to_dict(), runs=runs)
+    return rows
 
 
 def one_mission(sc, seed, repeats=3):
@@ -54,7 +133,7 @@ def one_mission(sc, seed, repeats=3):
                 table_s=tm.get("table", 0.0), solve_s=tm["solve"], check_s=tm["check"],
                 other_s=wall - tm["forecast"] - tm.get("table", 0.0) - tm["solve"]
                 - tm["check"], plans_ok=float(np.mean([p.success for p in m.plans])),
-                steps=int(len(m.track_t) - 1), warnings=int(len(m.warning_points)),
+                steps=int(len(m.threat_t) - 1), warnings=int(len(m.warning_points)),
                 replans=m.n_replans, status=m.status,
                 solve_per_replan_s=float(np.mean(solves)) if solves else 0.0,
                 preplan_solve_s=m.plans[0].solve_s,
@@ -75,7 +154,27 @@ def main(argv=None):
                     help="timed runs of the one mission (median quoted; default 3)")
     ap.add_argument("--skip-mission", action="store_true")
     ap.add_argument("--quick", action="store_true")
+    ap.add_argument("--battery", action="store_true",
+                    help="fly the battery of worlds that are not the paper's instead")
+    ap.add_argument("--seeds", type=int, default=3, help="seeds per world (--battery)")
+    ap.add_argument("--confirm", action="store_true",
+                    help="compare warn_confirm 1 and 2 on the crossing world instead")
+    ap.add_argument("--dem", default=None,
+                    help="a GeoTIFF for the battery's real-DEM island (e.g. the SPSO DEM)")
     a = ap.parse_args(argv)
+    if a.confirm:
+        rows = confirm_rows(a.seeds)
+        write_json(CONFIRM_RESULTS, dict(machine=machine(), args=vars(a), runs=rows))
+        print(f"wrote {CONFIRM_RESULTS}")
+        return
+    if a.battery:
+        import tempfile
+
+        with tempfile.TemporaryDirectory() as folder:
+            rows = battery(a.seeds, a.dem, folder)
+        write_json(WORLDS_RESULTS, dict(machine=machine(), args=vars(a), worlds=rows))
+        print(f"wrote {WORLDS_RESULTS}")
+        return
     if a.quick:
         a.worlds, a.fixed_worlds, a.maps, a.repeats = 1, 50, ["map1"], 1
     res = dict(machine=machine(), args=vars(a), maps={})

@@ -46,18 +46,23 @@ def _straight(key, problem):
 def test_init_and_step_reproduce_fly(strategy):
     """Driving ``init``/``step`` by hand gives ``fly``'s track, plans and threats."""
     key, wk = jax.random.key(4), jax.random.key(9)
+    # warn_confirm=1: 16 particles make a flickering picture that the default
+    # confirmation (2 checks in a row) would not act on, and this test needs replans.
     m = fly(key, CROSS, strategy=strategy, planner=_straight, n_waypoints=5,
-            forecast_options=FOPTS, world_key=wk)
+            forecast_options=FOPTS, world_key=wk, warn_confirm=1)
     fl = flight(CROSS, strategy=strategy, planner=_straight, n_waypoints=5,
-                forecast_options=FOPTS)
+                forecast_options=FOPTS, warn_confirm=1)
     state, info = fl.init(key, wk)
     infos = [info]
     while not state.done and state.step < fl.config.max_steps:
         state, info = fl.step(key, state)
         infos.append(info)
     assert isinstance(state, FlightState)
-    np.testing.assert_array_equal(np.stack([i.position for i in infos]), m.track_xyz)
-    np.testing.assert_array_equal([i.t for i in infos], m.track_t)
+    np.testing.assert_array_equal(np.concatenate([i.flown for i in infos]), m.track_xyz)
+    np.testing.assert_array_equal(np.concatenate([i.flown_t for i in infos]), m.track_t)
+    np.testing.assert_array_equal([i.t for i in infos], m.threat_t)
+    np.testing.assert_array_equal(np.stack([i.flown[-1] for i in infos]),
+                                  np.stack([i.position for i in infos]))
     np.testing.assert_array_equal(np.stack([i.threat_xy for i in infos], 1), m.threat_xy)
     plans = [i.plan for i in infos if i.plan is not None]
     assert len(plans) == len(m.plans) >= 2  # the gun crosses: at least one replan
@@ -144,3 +149,23 @@ def test_picture_rejects_bad_input_naming_it():
     with pytest.raises(TypeError, match="scenario"):
         threat_picture("map1")
     assert PICTURE_KINDS == ("forecast", "static")
+
+
+def test_a_warning_needs_warn_confirm_checks_in_a_row():
+    """A stationary threat on the straight line is a conflict at every check (static
+    picture, ``warn="any"``): with ``warn_confirm=1`` the first warning comes at the
+    first control step, with 2 (the default) at the second, never from one refresh
+    alone; the streak counts checks per threat and resets on a replan."""
+    sc = CROSS.replace(threats=(Threat("gun", 40.0, 30.0, speed_kmh=0.0, radius_km=5.0),))
+    first = {}
+    for confirm in (1, 2, 3):
+        fl = flight(sc, strategy="static-replan", planner=_straight, n_waypoints=5,
+                    warn="any", warn_confirm=confirm, max_replans=1)
+        state, _ = fl.init(jax.random.key(0), jax.random.key(1))
+        streaks = []
+        while not state.done and state.n_plans == 1:
+            state, info = fl.step(jax.random.key(0), state)
+            streaks.append(int(state.streak[0]))
+        first[confirm] = state.step
+        assert streaks[-1] == 0 and streaks[:-1] == list(range(1, confirm))
+    assert first == {1: 1, 2: 2, 3: 3}

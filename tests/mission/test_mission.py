@@ -20,7 +20,9 @@ from uah_jax.threats import picture as _picture
 from uah_jax.threats.forecast import stages
 
 FAST = MotionTable(gun=MotionParams(0.98, 0.97, 0.99, 0.45, 0.99, 50.0, 60.0))
-FOPTS = dict(particles=16, crop_cells=40, distance_rows=40)
+# The paper's slice and width, pinned (the derived ones follow these small worlds' fast
+# threats, docs/model.md §11): the replanning these tests check was set up for them.
+FOPTS = dict(particles=16, crop_cells=40, distance_rows=40, dt_h=2.0 / 60.0, sigma=2.0)
 
 
 DEFAULT_MOTION = MotionTable()
@@ -65,8 +67,15 @@ def test_track_from_s_to_t_in_increasing_time(far_mission):
     np.testing.assert_allclose(m.track_xyz[0], FAR.start)
     np.testing.assert_allclose(m.track_xyz[-1], FAR.target, atol=1e-6)
     assert np.all(np.diff(m.track_t) > 0)
-    np.testing.assert_array_equal(m.threat_t, m.track_t)
-    assert m.threat_xy.shape == (2, len(m.track_t), 2)
+    # The track is the path flown: the control steps' positions and times among its
+    # points, no two points further apart than the track step, every waypoint on it.
+    assert np.all(np.isin(m.threat_t, m.track_t))
+    assert m.threat_xy.shape == (2, len(m.threat_t), 2)
+    step = np.sqrt((np.diff(m.track_xyz, axis=0) ** 2 * [1, 1, 1e-6]).sum(-1))
+    assert step.max() <= m.options["track_step_km"] * (1 + 1e-9)
+    wp = m.plans[0].waypoints
+    dmin = np.min(np.linalg.norm(wp[:, None, :2] - m.track_xyz[None, :, :2], axis=-1), 1)
+    assert dmin.max() < 1e-9  # no replan here: every waypoint of the plan was passed
     # stationary threats stay where they are; the flight takes the plan's length / speed
     np.testing.assert_allclose(m.threat_xy[:, -1], [[30.0, 56.0], [50.0, 3.0]])
     d = np.diff(m.plans[0].waypoints, axis=0) * [1.0, 1.0, 1e-3]
@@ -112,8 +121,10 @@ def test_same_keys_same_mission(far_mission):
 
 def test_replanning_does_not_recompile():
     TRACES["n"] = 0
+    # warn_confirm=1: 16 particles flicker too much for the default confirmation.
     m = fly(jax.random.key(2), CROSS, strategy="replan", planner=near_straight,
-            n_waypoints=5, forecast_options=FOPTS, world_key=jax.random.key(5))
+            n_waypoints=5, forecast_options=FOPTS, world_key=jax.random.key(5),
+            warn_confirm=1, obs_sigma_km=0.5)
     assert m.n_replans >= 1
     assert TRACES["n"] <= 1  # 0 if an earlier test compiled these shapes already
     programs = (stages.zones_program, stages.keys_program,
@@ -121,7 +132,8 @@ def test_replanning_does_not_recompile():
     before = [p._cache_size() for p in programs]
     TRACES["n"] = 0
     m2 = fly(jax.random.key(3), CROSS, strategy="replan", planner=near_straight,
-             n_waypoints=5, forecast_options=FOPTS, world_key=jax.random.key(6))
+             n_waypoints=5, forecast_options=FOPTS, world_key=jax.random.key(6),
+             warn_confirm=1, obs_sigma_km=0.5)
     assert m2.n_replans >= 1 and len(m2.plans) > 1
     assert TRACES["n"] == 0  # new forecasts, starts and times are data
     assert [p._cache_size() for p in programs] == before
@@ -180,7 +192,7 @@ def test_evaluate_plans_sees_the_worlds_fly_sees():
     wk = world_keys(0, 6)
     ms = [fly(jax.random.key(0), sc, strategy="static", planner=near_straight, n_waypoints=5,
               world_key=wk[i], forecast_options=FOPTS) for i in (0, 3)]
-    e = evaluate_plans(wk, sc, [ms[0].plans[0].waypoints])[0]
+    e = evaluate_plans(wk, sc, [ms[0].plans[0].waypoints], dt_h=FOPTS["dt_h"])[0]
     assert e["time_h"].shape == (6,)
     for m, i in zip(ms, (0, 3)):
         assert e["time_h"][i] == pytest.approx(m.exposure["time_h"], abs=1e-6)

@@ -34,7 +34,9 @@ from uah_jax.geo import Geo  # noqa: E402
 pytestmark = pytest.mark.filterwarnings("ignore:a particle cloud overflowed its crop")
 
 FAST = MotionTable(gun=MotionParams(0.98, 0.97, 0.99, 0.45, 0.99, 50.0, 60.0))
-FOPTS = dict(particles=16, crop_cells=40, distance_rows=40)
+# The paper's slice and width, pinned (the derived ones follow these small worlds' fast
+# threats, docs/model.md §11): the replanning these tests check was set up for them.
+FOPTS = dict(particles=16, crop_cells=40, distance_rows=40, dt_h=2.0 / 60.0, sigma=2.0)
 GEO = Geo.local(47.0, 8.0, at_km=(30.0, 30.0))
 # A box across the straight S -> T line (y = 30), margin 1 km.
 BOX = ((27.0, 22.0), (34.0, 22.0), (34.0, 38.0), (27.0, 38.0), (27.0, 22.0))
@@ -60,8 +62,11 @@ near_straight = jax.jit(_near_straight)
 
 
 def _fly(strategy, planner=near_straight, key=1, world=5):
+    # warn_confirm=1: these tests need the warnings of a 16-particle picture, which
+    # flickers too much for the default confirmation (two checks in a row).
     return fly(jax.random.key(key), ZONED, strategy=strategy, planner=planner,
-               n_waypoints=5, forecast_options=FOPTS, world_key=jax.random.key(world))
+               n_waypoints=5, forecast_options=FOPTS, world_key=jax.random.key(world),
+               warn_confirm=1, obs_sigma_km=0.5)
 
 
 @pytest.fixture(scope="module")
@@ -161,7 +166,7 @@ def test_evaluate_plans_counts_the_zone_as_fly_does(straight):
     wk = world_keys(0, 3)
     ms = fly(jax.random.key(1), ZONED, strategy="static", planner=near_straight,
              n_waypoints=5, forecast_options=FOPTS, world_key=wk[2])
-    e = evaluate_plans(wk, ZONED, [m.plans[0].waypoints])[0]
+    e = evaluate_plans(wk, ZONED, [m.plans[0].waypoints], dt_h=FOPTS["dt_h"])[0]
     assert e["margin_km"].shape == (3, 2)
     np.testing.assert_array_equal(ms.plans[0].E, m.plans[0].E)
     assert e["time_h"][2] == pytest.approx(ms.exposure["time_h"], abs=1e-6)
@@ -266,7 +271,7 @@ def test_warning_criteria_on_an_unchanged_zone(strategy):
     new = fly(jax.random.key(1), sc, **kw)
     assert new.plans[0].intrusions[1] > 0  # the plan crosses the box
     assert new.n_replans == 0
-    every = fly(jax.random.key(1), sc, warn="any", **kw)
+    every = fly(jax.random.key(1), sc, warn="any", warn_confirm=1, **kw)
     assert every.n_replans >= 3  # at the checks until the box is behind
     for p in every.plans[1:]:
         assert p.old_margin_km[1] <= 0.0

@@ -124,6 +124,27 @@ def _stitch(plans) -> np.ndarray:
     return stitched[keep]
 
 
+def _corners(track: np.ndarray, tol_m: float = 1e-3) -> np.ndarray:
+    """``[N]`` bool: the points of a recorded track where it turns (and its two ends).
+
+    A mission's track samples its straight legs densely (every waypoint passed plus
+    points a terrain cell apart, ``docs/model.md`` §7); a mission file needs only the
+    corners: a point is dropped when it lies within ``tol_m`` (in x, y and z, metres) of
+    the straight line between the last kept point and the next one, so the exported
+    legs are the flown ones."""
+    p = np.asarray(track, np.float64) * np.array([1000.0, 1000.0, 1.0])  # m
+    keep = np.zeros(len(p), bool)
+    keep[0] = keep[-1] = True
+    a = 0
+    for i in range(1, len(p) - 1):
+        d = p[i + 1] - p[a]
+        n = float(np.dot(d, d))
+        f = 0.0 if n == 0 else float(np.dot(p[i] - p[a], d)) / n
+        if np.linalg.norm(p[a] + f * d - p[i]) > tol_m:
+            keep[i], a = True, i
+    return keep
+
+
 def route(plan_or_mission, scenario=None, *, which="route") -> Route:
     """Normalises whatever :func:`export` accepts into a :class:`Route`.
 
@@ -135,7 +156,8 @@ def route(plan_or_mission, scenario=None, *, which="route") -> Route:
         scenario: the scenario, when ``plan_or_mission`` does not carry one.
         which: for a mission record: ``"route"`` (default: the route it flew, stitched
             from its plans' waypoints, each cut where the next plan took over),
-            ``"track"`` (the flown track as sampled at the control steps),
+            ``"track"`` (the flown track: the corners of the recorded path flown,
+            every waypoint passed and every replanning point),
             ``"first"`` / ``"last"`` (a plan's waypoints), or a plan index.
 
     Raises:
@@ -156,9 +178,10 @@ def route(plan_or_mission, scenario=None, *, which="route") -> Route:
         discs = _mission_discs(plans)
         track = np.asarray(obj.track_xyz, np.float64)
         if which == "track" and track.shape[0] >= 2:
-            wp = track
             t = np.asarray(getattr(obj, "track_t", ()), np.float64)
-            times = t if t.shape == (track.shape[0],) else None
+            keep = _corners(track)
+            wp = track[keep]
+            times = t[keep] if t.shape == (track.shape[0],) else None
         elif which == "route" and plans:
             wp = _stitch(plans)
         elif plans and (which in ("last", "first") or (

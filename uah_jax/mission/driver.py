@@ -50,6 +50,7 @@ import math
 import signal
 import threading
 import time
+import warnings
 from collections.abc import Callable
 from typing import Any, NamedTuple
 
@@ -59,8 +60,9 @@ import numpy as np
 
 from uah_jax._checks import check_choice, check_float, check_int, check_optional_int
 from uah_jax._clock import CompileClock
-from uah_jax.cost.problem import decode, make_problem
+from uah_jax.cost.problem import decode, make_problem, path_to_e, resolve_planes
 from uah_jax.cost.terms import path_objective
+from uah_jax.defaults import WorldDefaults, defaults_for
 from uah_jax.mission import world as _world
 from uah_jax.mission._exposure import exposure as _exposure
 from uah_jax.mission.record import Mission, PlanRecord
@@ -162,7 +164,8 @@ def recommended_planner(**options) -> Planner:
 
 
 def default_forecast_options() -> dict:
-    """The forecast options :func:`fly` uses unless told otherwise."""
+    """The forecast options :func:`fly` sets unless told otherwise (the world-dependent
+    ones are derived from the scenario, :func:`uah_jax.defaults_for`)."""
     return dict(particles=256)
 
 
@@ -181,6 +184,15 @@ class Polyline(NamedTuple):
     def length(self) -> float:
         """The 3-D length, km."""
         return float(self.cum[-1])
+
+    def samples(self, s0: float, s1: float, step_km: float) -> tuple[np.ndarray, np.ndarray]:
+        """``(s [m], points [m, 3])``: the path flown from arc length ``s0`` (excluded) to
+        ``s1`` (included), as every vertex passed plus points at most ``step_km`` apart."""
+        n = max(1, int(math.ceil((s1 - s0) / step_km - 1e-9)))
+        s = np.linspace(s0, s1, n + 1)[1:]
+        v = self.cum[(self.cum > s0) & (self.cum < s1)]
+        s = np.unique(np.concatenate([s, v]))
+        return s, self.at(s)
 
     def at(self, s):
         """Points ``[..., 3]`` at arc lengths ``s`` km (clamped to the path)."""
@@ -201,8 +213,10 @@ def polyline(waypoints) -> Polyline:
 @dataclasses.dataclass(frozen=True)
 class FlightConfig:
     """The settings of one mission, fixed for its whole flight: :func:`fly`'s arguments,
-    validated and resolved by :func:`flight` (``warn_tol_km``, ``max_steps`` and the
-    forecast's ``horizon_h`` and slice ``dt_h`` filled in from the scenario)."""
+    validated and resolved by :func:`flight` (what the caller left unset derived from the
+    scenario, :func:`uah_jax.defaults_for`: ``segment_samples``, ``obs_sigma_km``,
+    ``warn_tol_km``, ``track_step_km``, ``max_steps`` and the forecast's options, horizon
+    and slice ``dt_h``)."""
 
     strategy: str
     n_waypoints: int
@@ -213,11 +227,14 @@ class FlightConfig:
     lookahead_h: float | None
     warn: str
     warn_tol_km: float
+    warn_confirm: int
+    track_step_km: float
     max_steps: int
     max_replans: int | None
     forecast_options: dict
     horizon_h: float
     dt_h: float
+    defaults: WorldDefaults
 
     @property
     def control_h(self) -> float:
@@ -246,6 +263,8 @@ class FlightState(NamedTuple):
             baseline).
         n_plans: plans made so far (the pre-plan included).
         done: the mission reached T.
+        streak: ``[K + Z]`` int, consecutive checks in which each threat or zone was in
+            (new) conflict with the rest of the plan (``warn_confirm``).
     """
 
     world_key: Any
@@ -259,6 +278,7 @@ class FlightState(NamedTuple):
     plan_view: PictureView
     n_plans: int
     done: bool
+    streak: Any = None
 
 
 class FlightInfo(NamedTuple):
@@ -271,6 +291,11 @@ class FlightInfo(NamedTuple):
         observed_xy: ``[K, 2]`` their observation (the true ones on arrival).
         plan: the :class:`~uah_jax.mission.PlanRecord` made at this step, or ``None``.
         timings: seconds spent per timer (:data:`TIMERS`).
+        flown_t, flown: ``[m]`` h and ``[m, 3]``: the path flown in this step (after
+            the previous position, up to ``position``): every waypoint passed and points
+            at most ``track_step_km`` apart, the mission's recorded track.
+        forecast_ok: ``(fits, exact)`` of the forecasts made in this step
+            (:meth:`~uah_jax.threats.picture.ThreatPicture.health`).
     """
 
     t: float
@@ -279,6 +304,9 @@ class FlightInfo(NamedTuple):
     observed_xy: np.ndarray
     plan: PlanRecord | None
     timings: dict
+    flown_t: Any = None
+    flown: Any = None
+    forecast_ok: tuple = (True, True)
 
 
 _assess = jax.jit(assess)
@@ -325,7 +353,8 @@ class Flight:
         with tm("table"):
             view = self.picture.with_table(view)
         problem = make_problem(sc, field=view.field, n_waypoints=cfg.n_waypoints,
-                               segment_samples=cfg.segment_samples, t0=t, start=start)
+                               segment_samples=cfg.segment_samples, t0=t, start=start,
+                               planes=self.planes)
         with tm("solve") as sec:
             out = self.planner(jax.random.fold_in(k_plan, index), problem)
             E = np.asarray(jax.block_until_ready(out.E))
@@ -338,10 +367,7 @@ class Flight:
             # The rest of the previous plan on the new planes: keep it if the new plan
             # is not better (J against the newest picture), so a replan never makes
             # the plan worse than flying on.
-            xs = np.asarray(problem.xs, np.float64)
-            e_old = np.concatenate([np.interp(xs, old_path.pts[:, 0], old_path.pts[:, 1]),
-                                    np.interp(xs, old_path.pts[:, 0], old_path.pts[:, 2])])
-            e_old = np.clip(e_old, np.asarray(problem.lower), np.asarray(problem.upper))
+            e_old = np.asarray(path_to_e(problem, old_path.pts), np.float64)
             a_old = jax.device_get(_assess(problem, jnp.asarray(e_old, jnp.float32)))
             old_cost, old_intr = float(a_old.cost), np.asarray(a_old.intrusions)
             if not float(a.cost) <= old_cost:
@@ -379,15 +405,24 @@ class Flight:
                                          jnp.asarray(m, jnp.float32) * wp.dt[0])
                 m += 1
         state = state._replace(step=state.step + 1, m=m, true=true)
-        if adv >= remaining:  # arrives at T inside this step
+        v = self.scenario.uah.speed_kmh
+        arrive = adv >= remaining  # arrives at T inside this step
+        s_end = state.path.length if arrive else state.s_on + adv
+        s_fl, flown = state.path.samples(state.s_on, s_end, cfg.track_step_km)
+        flown_t = state.t + (s_fl - state.s_on) / v
+        # The step's last point is the info's position at the info's time, exactly.
+        flown_t[-1] = state.t + (remaining / v if arrive else cfg.control_h)
+        if arrive:
             frac = remaining / adv if adv > 0 else 1.0
-            t_arr = state.t + remaining / self.scenario.uah.speed_kmh
+            t_arr = state.t + remaining / v
             xy = (1 - frac) * _xy(prev) + frac * _xy(true)
             return (state._replace(done=True),
-                    FlightInfo(t_arr, state.path.at(state.path.length), xy, xy, None, tm.s))
-        s_on, t = state.s_on + adv, state.t + cfg.control_h
-        state = state._replace(s_on=s_on, t=t)
-        return state, FlightInfo(t, state.path.at(s_on), _xy(true), None, None, tm.s)
+                    FlightInfo(t_arr, state.path.at(state.path.length), xy, xy, None, tm.s,
+                               flown_t, flown))
+        t = state.t + cfg.control_h
+        state = state._replace(s_on=s_end, t=t)
+        return state, FlightInfo(t, state.path.at(s_end), _xy(true), None, None, tm.s,
+                                 flown_t, flown)
 
     def observe(self, key, state: FlightState, tm: _Timers):
         """The observation after this step and, every ``predict_every`` steps of a
@@ -425,8 +460,10 @@ class Flight:
             if cfg.warn == "new" and np.any(conflict):
                 conflict &= m_new < self.picture.margins(state.plan_view, q, tq) - cfg.warn_tol_km
             hits = np.any(conflict, axis=1)
+            streak = np.where(hits, _streak(state, hits.shape[0]) + 1, 0)
+            hits = streak >= cfg.warn_confirm
             marg = np.min(np.where(valid[None, :], m_new, np.inf), axis=1)
-        return hits, np.asarray(marg)
+        return hits, np.asarray(marg), streak
 
     # -- the loop's two calls ---------------------------------------------------------
     def init(self, key, world_key) -> tuple[FlightState, FlightInfo]:
@@ -438,8 +475,10 @@ class Flight:
             view = self.picture.observe(jax.random.fold_in(k_fc, 0), 0.0, true, 0.0)
         start = np.asarray(self.scenario.start, np.float64)
         rec, path, view = self.plan(key, view, 0, start, 0.0, tm)
-        state = FlightState(world_key, 0, 0.0, 0, true, path, 0.0, view, view, 1, False)
-        return state, FlightInfo(0.0, start, _xy(true), _xy(true), rec, tm.s)
+        state = FlightState(world_key, 0, 0.0, 0, true, path, 0.0, view, view, 1, False,
+                            np.zeros(len(self.picture.radius), np.int64))
+        return state, FlightInfo(0.0, start, _xy(true), _xy(true), rec, tm.s,
+                                 np.zeros(1), start[None], self.picture.health(view))
 
     def step(self, key, state: FlightState) -> tuple[FlightState, FlightInfo]:
         """One control step: fly, observe, check, replan on a warning."""
@@ -447,20 +486,33 @@ class Flight:
         state, info = self.fly_step(state, tm)
         if state.done:
             return state, info
+        view0 = state.view
         state, obs = self.observe(key, state, tm)
+        ok = self.picture.health(state.view) if state.view is not view0 else (True, True)
         info = info._replace(observed_xy=_xy(obs))
         if self._may_replan(state):
-            hits, marg = self.check(state, tm)
+            hits, marg, streak = self.check(state, tm)
+            state = state._replace(streak=streak)
             pos = info.position
-            if np.any(hits) and self.scenario.target[0] - pos[0] > 2.0 * self._step_km:
+            left = _left_km(self.scenario, pos)
+            if np.any(hits) and left > 2.0 * self._step_km:
                 rec, path, view = self.plan(key, state.view, state.n_plans, pos, state.t, tm,
                                             warning=pos, old_margin=marg, old_path=state.path)
                 state = state._replace(path=path, s_on=0.0, view=view, plan_view=view,
-                                       n_plans=state.n_plans + 1)
+                                       n_plans=state.n_plans + 1,
+                                       streak=np.zeros_like(streak))
+                ok = tuple(a and b for a, b in zip(ok, self.picture.health(view)))
                 info = info._replace(plan=rec)
-        return state, info._replace(timings=tm.s)
+        return state, info._replace(timings=tm.s, forecast_ok=ok)
 
     # -- helpers ----------------------------------------------------------------------
+    @property
+    def planes(self) -> str:
+        """The plans' waypoint planes, ``"auto"`` (:func:`uah_jax.make_problem`): resolved
+        from the scenario's S→T, not the replanning start, so every plan of the mission
+        uses one frame."""
+        return "auto"
+
     @property
     def _step_km(self) -> float:
         return self.scenario.uah.speed_kmh * self.config.control_h
@@ -477,17 +529,21 @@ class Flight:
                     segment_samples=c.segment_samples, control_slices=c.control_slices,
                     predict_every=c.predict_every, obs_sigma_km=c.obs_sigma_km,
                     lookahead_h=c.lookahead_h, warn=c.warn, warn_tol_km=c.warn_tol_km,
+                    warn_confirm=c.warn_confirm, track_step_km=c.track_step_km,
                     max_steps=c.max_steps, max_replans=c.max_replans,
                     forecast_options=c.forecast_options, horizon_h=c.horizon_h,
+                    dt_h=c.dt_h, planes=resolve_planes(self.scenario),
+                    defaults=c.defaults.to_dict(),
                     planner=getattr(p, "algo", getattr(p, "__name__", "custom")),
                     planner_options=getattr(p, "options", {}))
 
 
 def flight(scenario: Scenario, *, strategy: str = "replan", planner: Callable | None = None,
-           n_waypoints: int = 16, segment_samples: int = 4, control_slices: int = 1,
-           predict_every: int = 1, obs_sigma_km: float = 0.5,
+           n_waypoints: int = 16, segment_samples: int | None = None, control_slices: int = 1,
+           predict_every: int = 1, obs_sigma_km: float | None = None,
            lookahead_h: float | None = None, warn: str = "new",
-           warn_tol_km: float | None = None, max_steps: int | None = None,
+           warn_tol_km: float | None = None, warn_confirm: int = 2,
+           track_step_km: float | None = None, max_steps: int | None = None,
            max_replans: int | None = None, forecast_options: dict | None = None) -> Flight:
     """The :class:`Flight` of one mission (arguments as :func:`fly`), validated."""
     check_choice("strategy", strategy, STRATEGIES)
@@ -496,27 +552,42 @@ def flight(scenario: Scenario, *, strategy: str = "replan", planner: Callable | 
     control_slices = check_int("control_slices", control_slices, 1)
     predict_every = check_int("predict_every", predict_every, 1)
     n_waypoints = check_int("n_waypoints", n_waypoints, 1)
-    obs_sigma_km = check_float("obs_sigma_km", obs_sigma_km, 0.0)
+    for name, v in (("segment_samples", segment_samples),):
+        if v is not None:
+            check_int(name, v, 0)
+    for name, v, lo_open in (("obs_sigma_km", obs_sigma_km, False),
+                             ("warn_tol_km", warn_tol_km, False),
+                             ("track_step_km", track_step_km, True)):
+        if v is not None:
+            check_float(name, v, 0.0, lo_open=lo_open)
     if lookahead_h is not None:
         lookahead_h = check_float("lookahead_h", lookahead_h, 0.0, lo_open=True)
     check_choice("warn", warn, WARNINGS)
-    tol = check_float("warn_tol_km", scenario.cell_km if warn_tol_km is None else warn_tol_km,
-                      0.0)
+    warn_confirm = check_int("warn_confirm", warn_confirm, 1)
     max_replans = check_optional_int("max_replans", max_replans, 0)
     if not scenario.threats:
         raise ValueError("`scenario` has no threats (nothing to fly against)")
     fopts = default_forecast_options() if forecast_options is None else dict(forecast_options)
     predictive = strategy in ("predict", "replan")
+    # The driver reports a forecast's overflow once per mission (fly), not per forecast.
     picture = threat_picture(scenario, "forecast" if predictive else "static",
-                             forecast_options=fopts)
+                             forecast_options={**fopts, "check": False})
     dt = picture.dt_h
+    given = dict(segment_samples=segment_samples, obs_sigma_km=obs_sigma_km,
+                 warn_tol_km=warn_tol_km, track_step_km=track_step_km)
+    known = {k: v for k, v in picture.options.items() if k not in ("check", "obs_sigma_km")}
+    d = defaults_for(scenario, horizon_h=picture.horizon_h, n_waypoints=n_waypoints,
+                     **known, **{k: v for k, v in given.items() if v is not None})
     if max_steps is None:
         straight_h = picture.horizon_h / 1.5
         max_steps = int(math.ceil(4 * straight_h / (control_slices * dt)))
     max_steps = check_int("max_steps", max_steps, 1)
-    config = FlightConfig(strategy, n_waypoints, segment_samples, control_slices,
-                          predict_every, obs_sigma_km, lookahead_h, warn, tol, max_steps,
-                          max_replans, fopts, picture.horizon_h, dt)
+    recorded = {**{k: v for k, v in picture.options.items() if k != "check"},
+                "check": fopts.get("check", True)}
+    config = FlightConfig(strategy, n_waypoints, d.segment_samples, control_slices,
+                          predict_every, d.obs_sigma_km, lookahead_h, warn, d.warn_tol_km,
+                          warn_confirm, d.track_step_km, max_steps, max_replans, recorded,
+                          picture.horizon_h, dt, d)
     wparams = _world.world_params(scenario, dt_h=dt, t_total=picture.horizon_h,
                                   speed_model=picture.speed_model)
     planner = planner if planner is not None else recommended_planner()
@@ -524,10 +595,12 @@ def flight(scenario: Scenario, *, strategy: str = "replan", planner: Callable | 
 
 
 def fly(key, scenario: Scenario, *, strategy: str = "replan", world_key=None,
-        planner: Callable | None = None, n_waypoints: int = 16, segment_samples: int = 4,
-        control_slices: int = 1, predict_every: int = 1, obs_sigma_km: float = 0.5,
-        lookahead_h: float | None = None, warn: str = "new", warn_tol_km: float | None = None,
-        max_steps: int | None = None, max_replans: int | None = None,
+        planner: Callable | None = None, n_waypoints: int = 16,
+        segment_samples: int | None = None, control_slices: int = 1, predict_every: int = 1,
+        obs_sigma_km: float | None = None, lookahead_h: float | None = None,
+        warn: str = "new", warn_tol_km: float | None = None, warn_confirm: int = 2,
+        track_step_km: float | None = None, max_steps: int | None = None,
+        max_replans: int | None = None,
         forecast_options: dict | None = None, progress: Callable | None = None) -> Mission:
     """Flies one mission (see the module docstring for the loop).
 
@@ -540,11 +613,16 @@ def fly(key, scenario: Scenario, *, strategy: str = "replan", world_key=None,
         planner: ``planner(key, problem) -> PlanOutcome``; default
             :func:`recommended_planner` (``uah_jax.plan_path``, 20 000 evaluations).
         n_waypoints: n of every plan (fixed: the pre-plan and replans share one program).
-        segment_samples: cost samples inside each segment.
-        control_slices: forecast slices per control step (1: 2 simulated minutes).
+        segment_samples: cost samples inside each segment; default derived from the
+            segment length and the smallest R_max (:func:`uah_jax.defaults_for`; 4 on the
+            paper's maps).
+        control_slices: forecast slices per control step (1: one slice, whose length
+            ``dt_h`` is derived from the scenario: 2 simulated minutes on the paper's
+            maps, less on a short mission).
         predict_every: refresh the picture every this many control steps (>= 1).
         obs_sigma_km: position noise of the observations, km (>= 0); the refreshed
-            forecasts start their particles with the same noise.
+            forecasts start their particles with the same noise; default R_min / 60
+            (0.5 km on the paper's maps).
         lookahead_h: warning look-ahead, h; ``None``: the whole rest of the plan.
         warn: the collision-warning criterion (:data:`WARNINGS`, ``docs/model.md`` §7):
             ``"new"`` (default) warns when a checked point of the rest of the plan is
@@ -552,8 +630,15 @@ def fly(key, scenario: Scenario, *, strategy: str = "replan", world_key=None,
             it was in the picture the plan was made against (a new or deeper conflict);
             ``"any"`` warns whenever a checked point is within R_max (then a plan that
             could not clear a zone warns, and replans, at every check).
-        warn_tol_km: the "closer by" of ``warn="new"``, km (>= 0); default one terrain
-            cell (the forecast's resolution).
+        warn_tol_km: the "closer by" of ``warn="new"``, km (>= 0); default one cell of
+            the forecast's grid (its resolution).
+        warn_confirm: a threat or zone warns only after this many consecutive checks
+            found it in (new) conflict with the rest of the plan (``docs/model.md`` §7):
+            2 (default) ignores a conflict that one noisy refresh raises and the next
+            does not confirm, such as the first refresh after a pre-plan made on exact
+            states; 1 warns at once (the paper).
+        track_step_km: the largest spacing of the recorded flown track, km; default
+            min(terrain cell, R_min / 8). The track holds every waypoint passed too.
         max_steps: control-step limit; default 4 × the straight S→T flight time.
         max_replans: stop replanning after this many (``None``: no limit).
         forecast_options: options of :func:`uah_jax.forecast` (default
@@ -577,6 +662,7 @@ def fly(key, scenario: Scenario, *, strategy: str = "replan", world_key=None,
                 segment_samples=segment_samples, control_slices=control_slices,
                 predict_every=predict_every, obs_sigma_km=obs_sigma_km,
                 lookahead_h=lookahead_h, warn=warn, warn_tol_km=warn_tol_km,
+                warn_confirm=warn_confirm, track_step_km=track_step_km,
                 max_steps=max_steps, max_replans=max_replans,
                 forecast_options=forecast_options)
     world_key = jax.random.fold_in(key, 0x5EED) if world_key is None else world_key
@@ -594,6 +680,7 @@ def fly(key, scenario: Scenario, *, strategy: str = "replan", world_key=None,
             status = "complete" if state.done else "step-limit"
         except KeyboardInterrupt:
             status = "interrupted"
+    _report_forecasts(fl, infos)
     with _interrupts_held() as held:
         mission = _record(fl, infos, status)
         mission.exposure = exposure_of(mission)
@@ -603,15 +690,40 @@ def fly(key, scenario: Scenario, *, strategy: str = "replan", world_key=None,
     return mission
 
 
+def _report_forecasts(fl: Flight, infos: list[FlightInfo]) -> None:
+    """One warning per mission when any of its forecasts overflowed a crop or its
+    distance rows (each forecast's own warning is off in the driver's picture)."""
+    if not fl.config.forecast_options.get("check", True):
+        return
+    n = len(infos)
+    bad_fit = sum(1 for i in infos if not i.forecast_ok[0])
+    bad_exact = sum(1 for i in infos if not i.forecast_ok[1])
+    o = fl.picture.options
+    if bad_fit:
+        warnings.warn(f"forecast: a particle cloud overflowed its crop in {bad_fit} of {n} "
+                      f"control steps (crop_cells={o.get('crop_cells')}); its zone is "
+                      "clipped there. Raise it: fly(..., forecast_options={'crop_cells': "
+                      f"{2 * int(o.get('crop_cells') or 64)}}}) or uah-jax plan --forecast "
+                      "crop_cells=N", stacklevel=3)
+    if bad_exact:
+        warnings.warn(f"forecast: a no-fly zone spanned more rows than distance_rows="
+                      f"{o.get('distance_rows')} in {bad_exact} of {n} control steps (its "
+                      "distances are upper bounds there). Raise it: forecast_options="
+                      "{'distance_rows': N} or --forecast distance_rows=N", stacklevel=3)
+
+
 def _record(fl: Flight, infos: list[FlightInfo], status: str) -> Mission:
     """The :class:`~uah_jax.mission.Mission` of the steps flown (exposure not yet set)."""
     mission = Mission(scenario=fl.scenario.to_dict(), strategy=fl.config.strategy,
                       options=fl.options(), status=status, radius=fl.picture.radius,
                       kinds=list(fl.picture.kinds))
     mission.plans = [i.plan for i in infos if i.plan is not None]
-    mission.track_t = np.asarray([i.t for i in infos], np.float64)
-    mission.track_xyz = np.asarray([i.position for i in infos], np.float64).reshape((-1, 3))
-    mission.threat_t = mission.track_t.copy()
+    # The track is the path flown: every waypoint passed and points track_step_km apart.
+    mission.track_t = np.concatenate([np.asarray(i.flown_t, np.float64).reshape(-1)
+                                      for i in infos]) if infos else np.zeros(0)
+    mission.track_xyz = (np.concatenate([np.asarray(i.flown, np.float64).reshape((-1, 3))
+                                         for i in infos]) if infos else np.zeros((0, 3)))
+    mission.threat_t = np.asarray([i.t for i in infos], np.float64)
     k = len(fl.picture.slots.radius)
     xy = [np.asarray(i.threat_xy, np.float64).reshape((k, 2)) for i in infos]
     ob = [np.asarray(i.observed_xy, np.float64).reshape((k, 2)) for i in infos]
@@ -635,6 +747,19 @@ def _interrupts_held():
         yield held
     finally:
         signal.signal(signal.SIGINT, previous)
+
+
+def _left_km(scenario: Scenario, pos) -> float:
+    """How far T still is: along x on the paper's x-planes (eq. 1), else in a straight
+    line (the rotated frame, ``docs/model.md`` §2.2)."""
+    tx, ty, _ = scenario.target
+    if resolve_planes(scenario) == "x":
+        return float(tx - pos[0])
+    return math.hypot(tx - pos[0], ty - pos[1])
+
+
+def _streak(state: FlightState, n: int) -> np.ndarray:
+    return np.zeros(n, np.int64) if state.streak is None else np.asarray(state.streak)
 
 
 def _xy(states: ThreatState) -> np.ndarray:
@@ -662,6 +787,20 @@ def _mission_zones(mission: Mission):
 _exposure_jit = jax.jit(_exposure, static_argnames=("substeps",))
 
 
+def _threats_at(mission: Mission, times) -> np.ndarray:
+    """``[K, N, 2]`` the true threat positions at ``times``: linear between the recorded
+    control-step states (``threat_t``; a record whose track has the same times is used
+    as is)."""
+    xy = np.asarray(mission.threat_xy, np.float64)
+    tt = np.asarray(mission.threat_t, np.float64)
+    if tt.shape == times.shape and np.array_equal(tt, times):
+        return xy
+    if xy.shape[1] == 0:
+        return np.zeros((xy.shape[0], len(times), 2))
+    return np.stack([np.stack([np.interp(times, tt, xy[k, :, c]) for c in range(2)], -1)
+                     for k in range(xy.shape[0])])
+
+
 def exposure_of(mission: Mission) -> dict:
     """The true exposure of a mission's flown track (host dict of floats and lists): to
     the true threats and to the scenario's no-fly zones (arrays ``[K + Z]``)."""
@@ -670,15 +809,18 @@ def exposure_of(mission: Mission) -> dict:
         n = len(mission.radius)
         return dict(time_h=0.0, distance_km=0.0, time_per_threat_h=np.zeros(n),
                     closest_km=np.full(n, np.inf), margin_km=np.full(n, np.inf))
-    # Padded to a multiple of 64 points by repeating the last one (zero-length,
-    # zero-time segments add nothing): one compiled program for missions of any length.
-    n = len(mission.track_t)
-    pad = (-n) % 64
+    # The threats are known at the control steps (threat_t) and move linearly between
+    # them; the track is denser. Padded to 64 points or the next power of two by
+    # repeating the last one (zero-length, zero-time segments add nothing): few compiled
+    # programs for missions of any length.
+    tt = np.asarray(mission.track_t, np.float64)
+    txy = _threats_at(mission, tt)
+    n = len(tt)
+    pad = max(64, 1 << (n - 1).bit_length()) - n
     edge = lambda a, axis: np.concatenate(  # noqa: E731
         [a, np.repeat(np.take(a, [-1], axis=axis), pad, axis=axis)], axis=axis)
-    e = _exposure_jit(edge(np.asarray(mission.track_t, np.float64), 0),
-                      edge(np.asarray(mission.track_xyz, np.float64), 0),
-                      edge(np.asarray(mission.threat_xy, np.float64), 1),
+    e = _exposure_jit(edge(tt, 0), edge(np.asarray(mission.track_xyz, np.float64), 0),
+                      edge(txy, 1),
                       np.asarray(mission.radius)[:k], np.ones(k, bool),
                       zones=_mission_zones(mission))
     e = jax.device_get(e)

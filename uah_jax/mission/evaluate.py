@@ -18,6 +18,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from uah_jax.defaults import defaults_for
 from uah_jax.mission import world as _world
 from uah_jax.mission._exposure import exposure
 from uah_jax.mission.driver import STRATEGIES, fly, polyline
@@ -44,7 +45,8 @@ def _batched_exposure(times, points, threat_xy, radius, active, zones=None, subs
 
 
 def evaluate_plans(world_keys, scenario: Scenario, plans, *, control_slices: int = 1,
-                   dt_h: float = 2.0 / 60.0, speed_model: str = "recover") -> list[dict]:
+                   dt_h: float | None = None, speed_model: str = "recover",
+                   track_step_km: float | None = None) -> list[dict]:
     """True exposure of fixed plans over many worlds (one vmapped program per plan).
 
     Args:
@@ -52,8 +54,10 @@ def evaluate_plans(world_keys, scenario: Scenario, plans, *, control_slices: int
         scenario: the :class:`~uah_jax.Scenario`.
         plans: waypoint arrays ``[n+2, 3]`` (e.g. ``mission.plans[0].waypoints``), each
             flown from its first point at ``t = 0``.
-        control_slices, dt_h, speed_model: as in :func:`~uah_jax.mission.fly` (the
-            track is sampled at the control steps, as a flight records it).
+        control_slices, dt_h, speed_model, track_step_km: as in
+            :func:`~uah_jax.mission.fly` (``None``: derived from the scenario,
+            :func:`uah_jax.defaults_for`); the track is the path flown, sampled as a
+            flight records it, and the true threats move linearly between control steps.
 
     Returns:
         One dict per plan of ``[B]`` NumPy arrays: ``time_h``, ``distance_km``, ``any``
@@ -61,6 +65,8 @@ def evaluate_plans(world_keys, scenario: Scenario, plans, *, control_slices: int
         scenario's Z no-fly zones, which count as exposure as :func:`fly`'s record does,
         ``docs/model.md`` §7); plus ``length_km``.
     """
+    d = defaults_for(scenario, dt_h=dt_h, track_step_km=track_step_km)
+    dt_h, step_km = d.dt_h, d.track_step_km
     v = scenario.uah.speed_kmh
     cdt = control_slices * dt_h
     horizon = default_horizon(scenario)
@@ -80,19 +86,46 @@ def evaluate_plans(world_keys, scenario: Scenario, plans, *, control_slices: int
     out = []
     for path, j in zip(paths, steps):
         t_arr = path.length / v
-        times = np.concatenate([np.arange(j) * cdt, [t_arr]])
-        pts = path.at(v * times)
+        ctimes = np.concatenate([np.arange(j) * cdt, [t_arr]])  # control steps
+        times, pts = flown_track(path, v, cdt, step_km)
         idx = np.arange(j) * control_slices
         frac = (t_arr - (j - 1) * cdt) / cdt
         end = xy[:, :, j * control_slices]
         last = (1 - frac) * xy[:, :, (j - 1) * control_slices] + frac * end
         txy = jnp.concatenate([xy[:, :, idx], last[:, :, None]], axis=2)
-        e = jax.device_get(_batched_exposure(times, pts, txy, slots.radius, slots.active,
-                                                  zones))
+        # Linear between control steps at the track's times (as exposure_of reads a
+        # flight's record).
+        i = np.clip(np.searchsorted(ctimes, times, side="right") - 1, 0, len(ctimes) - 2)
+        w = np.clip((times - ctimes[i]) / np.maximum(ctimes[i + 1] - ctimes[i], 1e-300),
+                    0.0, 1.0)[None, None, :, None]
+        dense = (1 - w) * txy[:, :, i] + w * txy[:, :, i + 1]
+        e = jax.device_get(_batched_exposure(times, pts, dense, slots.radius, slots.active,
+                                             zones))
         out.append(dict(time_h=np.asarray(e.time_h), distance_km=np.asarray(e.distance_km),
                         any=np.asarray(e.time_h) > 0, margin_km=np.asarray(e.margin_km),
                         length_km=path.length))
     return out
+
+
+def flown_track(path, speed_kmh: float, control_h: float, step_km: float):
+    """``(times [N] h, points [N, 3])``: a plan flown from its start at t = 0 at constant
+    speed, recorded as :func:`~uah_jax.mission.fly` records its track (per control step,
+    every waypoint passed and points at most ``step_km`` apart; each step's last point at
+    the step's time)."""
+    adv = speed_kmh * control_h
+    ts, ps = [np.zeros(1)], [path.at(np.zeros(1))]
+    s_on, t = 0.0, 0.0
+    while True:
+        arrive = adv >= path.length - s_on
+        s_end = path.length if arrive else s_on + adv
+        s, q = path.samples(s_on, s_end, step_km)
+        tt = t + (s - s_on) / speed_kmh
+        tt[-1] = t + ((path.length - s_on) / speed_kmh if arrive else control_h)
+        ts.append(tt)
+        ps.append(q)
+        if arrive:
+            return np.concatenate(ts), np.concatenate(ps)
+        s_on, t = s_end, t + control_h
 
 
 def compare_strategies(key, scenario: Scenario, *, worlds: int = 20,
@@ -130,11 +163,12 @@ def compare_strategies(key, scenario: Scenario, *, worlds: int = 20,
         if strat in ("static", "predict"):
             m = fly_in(strat, 0)
             cs = m.options["control_slices"]
-            dt = m.options["forecast_options"].get("dt_h", 2.0 / 60.0)
+            dt = m.options["forecast_options"].get("dt_h")
             sm = m.options["forecast_options"].get("speed_model", "recover")
             plan_s = _compute_s(m)
             e = evaluate_plans(wk[:fixed_worlds], scenario, [m.plans[0].waypoints],
-                               control_slices=cs, dt_h=dt, speed_model=sm)[0]
+                               control_slices=cs, dt_h=dt, speed_model=sm,
+                               track_step_km=m.options.get("track_step_km"))[0]
             res[strat] = dict(worlds=int(fixed_worlds),
                               mean_time_min=float(e["time_h"].mean() * 60),
                               mean_distance_km=float(e["distance_km"].mean()),
