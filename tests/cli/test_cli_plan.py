@@ -33,13 +33,18 @@ def _run(args, timeout=600):
 def test_plan_writes_record_and_pictures(tmp_path):
     sc = _scenario(tmp_path / "s.json")
     out = tmp_path / "out"
-    r = _run([sc, "--out", str(out), "--worlds", "1", *FAST])
+    r = _run([sc, "--out", str(out), "--worlds", "1", *FAST, "--forecast", "particles=12",
+              "--forecast", "sigma=1.5"])
     assert r.returncode == 0, r.stderr
     assert "Pre-planning" in r.stdout and "Collision warning point" in r.stdout
     assert "frac exposed" in r.stdout and "static-replan" in r.stdout
     assert "flying: step" in r.stderr
+    assert "UserWarning" not in r.stderr  # warnings come as `warning: ...` lines
     m = Mission.load(out)
     assert m.status == "complete" and m.plans
+    # --forecast particles= wins over FAST's --particles 16
+    assert m.options["forecast_options"]["particles"] == 12
+    assert m.options["forecast_options"]["sigma"] == 1.5
     names = sorted(os.listdir(out))
     for suffix in ("mission3d", "replanning", "convergence", "exposure"):
         assert f"tinycli_{suffix}.png" in names

@@ -4,10 +4,12 @@ Commands:
 
 * ``uah-jax show SCENARIO [--out DIR] [--n N]``: cost breakdown of the straight S→T
   line and a PNG of the terrain, threats, S, T and that line (:mod:`uah_jax.cli.show`).
-* ``uah-jax forecast SCENARIO [--out DIR] [--seed S] [--particles P] [--horizon H]``:
+* ``uah-jax forecast SCENARIO [--out DIR] [--seed S] [--particles P] [--horizon H]
+  [--forecast KEY=VALUE ...]``:
   Monte Carlo threat forecast; writes the diffusion sequence (paper Fig. 19), the no-fly
   zone boundaries (Fig. 20) and sampled particle tracks (:mod:`uah_jax.cli.forecast`).
-* ``uah-jax plan SCENARIO [--algo NAME] [--strategy S] [--seed N] [--worlds N] [--out DIR]``:
+* ``uah-jax plan SCENARIO [--algo NAME] [--strategy S] [--seed N] [--worlds N] [--out DIR]
+  [--forecast KEY=VALUE ...]``:
   fly a mission with the predict-plan-warn-replan loop; prints the Table 5/6 summary and
   the exposure, writes the mission record and its pictures (:mod:`uah_jax.cli.plan`).
 * ``uah-jax bench [--problems ...] [--algos ...] [--seeds N] [--evals E] [--out DIR]``:
@@ -23,7 +25,15 @@ programs are kept on disk between runs (:func:`uah_jax.enable_compilation_cache`
 compilations; ``uah-jax --no-cache COMMAND`` or ``UAH_JAX_CACHE=off`` turn that off.
 A user error
 (a missing or invalid file, a bad option value, an unwritable output folder) prints one
-line, ``uah-jax: error: <message>``, on stderr and exits with status 2.
+line, ``uah-jax: error: <message>``, on stderr and exits with status 2. Python warnings
+raised while a command runs are printed once each when it ends (also on an error or
+Ctrl-C), as ``warning: <message> (<count> times)`` lines on stderr
+(:func:`~uah_jax.cli._common.collect_warnings`).
+
+``plan`` and ``forecast`` take ``--forecast KEY=VALUE`` (repeatable) for any option of
+:func:`uah_jax.forecast` (``--forecast sigma=1.5 --forecast speed_model=paper``); VALUE
+is read as JSON when it parses, else as a string, and an unknown KEY is refused with
+the accepted ones.
 
 Adding a command: a module ``uah_jax/cli/<name>.py`` with ``add_parser(subparsers)``
 (returns its ``ArgumentParser``) and ``run(args) -> int`` (raises
@@ -37,7 +47,7 @@ import argparse
 import sys
 
 from uah_jax.cli import bench, export, forecast, plan, show
-from uah_jax.cli._common import CliError, one_line
+from uah_jax.cli._common import CliError, collect_warnings, one_line
 
 __all__ = ["main", "build_parser", "COMMANDS"]
 
@@ -77,6 +87,9 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv=None) -> int:
     """Runs ``uah-jax`` with ``argv`` (default: ``sys.argv[1:]``).
 
+    Python warnings raised by the command are printed once each, with their count, when
+    it ends (:func:`~uah_jax.cli._common.collect_warnings`), before any error line.
+
     Args:
         argv: the arguments after the program name.
 
@@ -90,9 +103,10 @@ def main(argv=None) -> int:
     """
     args = build_parser().parse_args(argv)
     try:
-        if not args.no_cache:
-            _enable_cache()
-        return int(args._run(args) or 0)
+        with collect_warnings():  # each warning once, at the end, however the command ends
+            if not args.no_cache:
+                _enable_cache()
+            return int(args._run(args) or 0)
     except CliError as e:
         print(f"uah-jax: error: {one_line(e)}", file=sys.stderr)
         return 2

@@ -1,22 +1,34 @@
 """Pieces every ``uah-jax`` command shares: loading a scenario, checking the output
-folder, writing pictures, the cost table, and :class:`CliError` for user errors.
+folder, the ``--forecast KEY=VALUE`` options, collecting warnings, writing pictures, the
+cost table, and :class:`CliError` for user errors.
 
 A command raises :class:`CliError` for anything the user can fix (a missing or invalid
 scenario file, a bad option value, an output folder that cannot be written);
 :func:`uah_jax.cli.main` prints it as one line, ``uah-jax: error: <message>``, and exits
 with status 2. Any other exception is a bug and keeps its traceback.
+
+Python warnings raised while a command runs (a forecast cloud overflowing its crop,
+repeated at every replan) are collected by :func:`collect_warnings` and printed once
+each at the end, ``warning: <message> (<count> times)``, instead of one raw
+``file:line: UserWarning:`` block per occurrence.
 """
 
 from __future__ import annotations
 
+import contextlib
+import json
 import os
+import sys
 import tempfile
+import warnings
 
 from uah_jax import scenarios
 from uah_jax.scenario import Scenario
+from uah_jax.threats.forecast.config import split_options
 
 __all__ = ["CliError", "command_parser", "add_out_option", "load_scenario", "check_out_dir",
-           "write_png", "format_terms", "one_line"]
+           "write_png", "format_terms", "one_line", "add_forecast_option",
+           "forecast_options", "collect_warnings"]
 
 
 class CliError(Exception):
@@ -77,8 +89,9 @@ def load_scenario(spec: str) -> Scenario:
                        "or a scenario .json file")
     try:
         scenario = Scenario.from_json(spec)
-        if scenario.terrain.kind == "file":
-            scenario.heights()  # read and check its DEM now, so its errors are the user's
+        # read its terrain now (a DEM file's fit, S and T above the ground), so those
+        # errors are the user's, reported in one line
+        scenario.heights()
         return scenario
     except OSError as e:  # missing, unreadable, a folder; or its DEM file
         reason = e.strerror or str(e)
@@ -163,3 +176,87 @@ def format_terms(problem, terms, total) -> str:
     out.append("-" * 59)
     out.append(f"{'total J (eq. 19)':<22}{'':>14}{'':>9}{float(total):>14.2f}")
     return "\n".join(out)
+
+
+def add_forecast_option(parser, particles_flag: bool = True) -> None:
+    """Adds the repeatable ``--forecast KEY=VALUE`` (read by :func:`forecast_options`)."""
+    wins = (" A --forecast particles=N wins over --particles." if particles_flag else "")
+    parser.add_argument(
+        "--forecast", action="append", default=[], metavar="KEY=VALUE",
+        help="a uah_jax.forecast option (repeatable), e.g. --forecast sigma=1.5 "
+        "--forecast speed_model=paper; VALUE is read as JSON when it parses (numbers, "
+        "true/false, null), else as a string. An unknown KEY is refused with the list "
+        "of accepted ones (uah_jax.threats.forecast.config.split_options)." + wins)
+
+
+def _option_value(text: str):
+    try:
+        return json.loads(text)
+    except ValueError:
+        return text
+
+
+def forecast_options(pairs, base: dict | None = None) -> dict:
+    """The forecast options of ``--forecast KEY=VALUE`` flags over ``base``, validated.
+
+    Args:
+        pairs: the ``KEY=VALUE`` strings, in command-line order (a later KEY wins).
+        base: options they update (e.g. ``particles`` from ``--particles``).
+
+    Returns:
+        The merged options, a dict for :func:`uah_jax.forecast` or ``fly(...,
+        forecast_options=...)``.
+
+    Raises:
+        CliError: a pair without ``=``, an unknown KEY (the message lists the accepted
+            ones: :func:`~uah_jax.threats.forecast.config.split_options`) or a bad VALUE.
+
+    Examples:
+        >>> forecast_options(["sigma=1.5", "speed_model=paper"], {"particles": 64})
+        {'particles': 64, 'sigma': 1.5, 'speed_model': 'paper'}
+    """
+    out = dict(base or {})
+    for pair in pairs:
+        key, sep, text = pair.partition("=")
+        key = key.strip()
+        if not sep or not key:
+            raise CliError(f"--forecast {pair!r}: use KEY=VALUE, e.g. --forecast sigma=1.5")
+        out[key] = _option_value(text.strip())
+    try:
+        split_options(out)
+    except (ValueError, TypeError) as e:
+        raise CliError(f"--forecast: {one_line(e)}") from None
+    return out
+
+
+@contextlib.contextmanager
+def collect_warnings(stream=None):
+    """Collects the Python warnings raised inside the block and prints each distinct one
+    once when the block ends, however it ends (success, error, Ctrl-C).
+
+    Every :class:`UserWarning` is counted (``"always"``, so a warning repeated from one
+    line is counted each time); other categories keep the active filters. Each message
+    is printed as one line on ``stream`` (default ``sys.stderr``), in order of first
+    appearance: ``warning: <message>``, with `` (<count> times)`` when it came more than
+    once; a category other than ``UserWarning`` is named before the message.
+
+    Yields:
+        The ``{(category name, message): count}`` dict being filled.
+    """
+    counts: dict[tuple[str, str], int] = {}
+
+    def record(message, category, filename, lineno, file=None, line=None):
+        k = (category.__name__, one_line(message))
+        counts[k] = counts.get(k, 0) + 1
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("always", UserWarning)
+        warnings.showwarning = record
+        try:
+            yield counts
+        finally:
+            out = sys.stderr if stream is None else stream
+            for (category, msg), n in counts.items():
+                what = msg if category == "UserWarning" else f"{category}: {msg}"
+                out.write(f"warning: {what}" + (f" ({n} times)\n" if n > 1 else "\n"))
+            out.flush()

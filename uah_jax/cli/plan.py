@@ -1,5 +1,6 @@
-"""``uah-jax plan SCENARIO [--algo NAME] [--strategy S] [--seed N] [--worlds N] [--out DIR]``:
-fly one mission with the predict–plan–warn–replan loop and write its record and pictures.
+"""``uah-jax plan SCENARIO [--algo NAME] [--strategy S] [--seed N] [--worlds N] [--out DIR]
+[--forecast KEY=VALUE ...]``: fly one mission with the predict–plan–warn–replan loop and
+write its record and pictures.
 
 Flies the scenario once (:func:`uah_jax.fly`, the paper's Fig. 2; ``docs/model.md``,
 replanning driver) with a progress line on stderr (step, simulated time, replans so far),
@@ -13,6 +14,12 @@ the same true worlds (replanning strategies over N worlds, fixed plans over
 max(N, 1000)), prints their
 exposure and writes ``strategies.json`` and ``<name>_exposure.png``. Ctrl-C stops the
 flight and still writes a valid record of what was flown (exit status 130).
+
+Every forecast of the flight and of the comparison uses the same options: the driver's
+defaults (:func:`uah_jax.mission.default_forecast_options`), ``particles`` from
+``--particles``, then each ``--forecast KEY=VALUE`` (any option of
+:func:`uah_jax.forecast` but the horizon, which the driver sets; so
+``--forecast particles=N`` wins over ``--particles``).
 """
 
 from __future__ import annotations
@@ -22,7 +29,6 @@ import os
 import signal
 import sys
 import time
-import warnings
 
 import jax
 import numpy as np
@@ -31,15 +37,18 @@ from uah_jax import optim
 from uah_jax._io import atomic_write
 from uah_jax.cli._common import (
     CliError,
+    add_forecast_option,
     add_out_option,
     check_out_dir,
     command_parser,
+    forecast_options,
     load_scenario,
 )
 from uah_jax.geo import export
 from uah_jax.mission import (
     STRATEGIES,
     compare_strategies,
+    default_forecast_options,
     fly,
     optim_planner,
     recommended_planner,
@@ -71,10 +80,12 @@ def add_parser(subparsers):
     p.add_argument("--n-waypoints", type=int, default=16, dest="n_waypoints",
                    help="waypoints n of every plan (default: 16)")
     p.add_argument("--particles", type=int, default=256,
-                   help="forecast particles per threat (default: 256)")
+                   help="forecast particles per threat (default: 256; --forecast "
+                   "particles=N wins)")
     p.add_argument("--colony", type=int, default=30, help="colony size (default: 30)")
     p.add_argument("--max-iter", type=int, default=100, dest="max_iter",
                    help="optimiser iterations per plan (default: 100)")
+    add_forecast_option(p)
     return p
 
 
@@ -90,8 +101,9 @@ def run(args) -> int:
         0 on success, 130 when interrupted (the record of what was flown is written).
 
     Raises:
-        CliError: an unknown algorithm or strategy, a bad ``--worlds``, a scenario that
-            cannot be loaded or has no threats, or an output folder that cannot be written.
+        CliError: an unknown algorithm or strategy, a bad ``--worlds`` or ``--forecast``,
+            a scenario that cannot be loaded or has no threats, or an output folder that
+            cannot be written.
     """
     if args.algo not in optim.ALGORITHMS and args.algo != "recommended":
         raise CliError(f"unknown algorithm {args.algo!r}: use one of "
@@ -103,6 +115,8 @@ def run(args) -> int:
                         ("--max-iter", args.max_iter, 1)):
         if v < lo:
             raise CliError(f"{flag} must be >= {lo} (got {v})")
+    fopts = forecast_options(args.forecast,
+                             {**default_forecast_options(), "particles": args.particles})
     scenario = load_scenario(args.scenario)
     if not scenario.threats:
         raise CliError(f"scenario {scenario.name!r} has no threats to fly against")
@@ -118,8 +132,7 @@ def run(args) -> int:
                            "has none")
     planner = recommended_planner() if args.algo == "recommended" else optim_planner(
         args.algo, colony_size=args.colony, max_iter=args.max_iter)
-    fly_options = dict(n_waypoints=args.n_waypoints,
-                       forecast_options=dict(particles=args.particles))
+    fly_options = dict(n_waypoints=args.n_waypoints, forecast_options=fopts)
     key = jax.random.key(args.seed)
     wk = world_keys(args.seed, max(args.worlds, 1))[0]
     t0 = time.perf_counter()
@@ -140,18 +153,16 @@ def run(args) -> int:
 
     previous = signal.signal(signal.SIGINT, on_sigint)
     try:
-        with warnings.catch_warnings(record=True) as caught:
-            warnings.simplefilter("always")
-            mission = fly(key, scenario, strategy=args.strategy, planner=planner,
-                          world_key=wk, progress=progress, **fly_options)
+        # its warnings (a cloud overflowing its crop at every replan) are printed once
+        # each when the command ends (uah_jax.cli._common.collect_warnings)
+        mission = fly(key, scenario, strategy=args.strategy, planner=planner,
+                      world_key=wk, progress=progress, **fly_options)
         # until the record is saved, a Ctrl-C only marks the mission interrupted (the
         # save is atomic, but an interrupted save would lose what was flown)
         signal.signal(signal.SIGINT, lambda signum, frame: stop.append(signum))
         if stop:
             mission.status = "interrupted"
         sys.stderr.write("\n")
-        for msg in dict.fromkeys(str(w.message) for w in caught):  # once each, in order
-            sys.stderr.write(f"note: {msg}\n")
         try:
             mission.save(out)
         except OSError as e:
