@@ -12,8 +12,10 @@ record. One step is four small functions of explicit inputs:
    and a plan from the given start and time to T with the same n (the new picture, start
    and time reach the compiled solve as data, so nothing recompiles); a replan keeps the
    rest of the previous plan if the new one is not better against the newest picture;
-2. **fly** one control step (default one forecast slice, 2 simulated minutes) at the
-   UAH's constant speed along the plan; the true threats move (one realisation of the
+2. **fly** one control step (default one forecast slice, whose length is derived from the
+   scenario, :func:`uah_jax.defaults_for`: 2 simulated minutes on the paper's maps) at
+   the UAH's constant speed along the plan, recording the path flown (every waypoint
+   passed, points ``track_step_km`` apart); the true threats move (one realisation of the
    motion model from the world key, :mod:`uah_jax.mission.world`);
 3. **observe** them (position noise ``obs_sigma_km``, intentions known) and refresh the
    picture every ``predict_every`` steps (a forecast with the pre-plan's number of
@@ -23,8 +25,9 @@ record. One step is four small functions of explicit inputs:
    speed, within a threat's R_max (or a no-fly zone's margin) of the newest picture
    (``d_b <= R_max`` at its arrival time) within ``lookahead_h`` (default: the whole
    rest) — with ``warn="new"`` (default) only where that conflict is new or deeper than
-   in the picture the plan was made against (the plan "meets a changed zone"). A warning
-   records the current position as the warning point and replans from it (step 1).
+   in the picture the plan was made against (the plan "meets a changed zone"), and
+   confirmed by ``warn_confirm`` (default 2) checks in a row. A warning records the
+   current position as the warning point and replans from it (step 1).
 
 The mission stops at T (or at ``max_steps``); the record holds every plan, warning, cost
 breakdown, the flown track, the true threat tracks and the **true exposure**
@@ -508,10 +511,10 @@ class Flight:
     # -- helpers ----------------------------------------------------------------------
     @property
     def planes(self) -> str:
-        """The plans' waypoint planes, ``"auto"`` (:func:`uah_jax.make_problem`): resolved
-        from the scenario's S→T, not the replanning start, so every plan of the mission
-        uses one frame."""
-        return "auto"
+        """The plans' waypoint planes (:data:`uah_jax.PLANES`), ``"auto"`` resolved from
+        the scenario's S→T, not from a replanning start: every plan of the mission uses
+        one frame (``docs/model.md`` §2.2)."""
+        return resolve_planes(self.scenario)
 
     @property
     def _step_km(self) -> float:
@@ -532,7 +535,7 @@ class Flight:
                     warn_confirm=c.warn_confirm, track_step_km=c.track_step_km,
                     max_steps=c.max_steps, max_replans=c.max_replans,
                     forecast_options=c.forecast_options, horizon_h=c.horizon_h,
-                    dt_h=c.dt_h, planes=resolve_planes(self.scenario),
+                    dt_h=c.dt_h, planes=self.planes,
                     defaults=c.defaults.to_dict(),
                     planner=getattr(p, "algo", getattr(p, "__name__", "custom")),
                     planner_options=getattr(p, "options", {}))
@@ -552,9 +555,8 @@ def flight(scenario: Scenario, *, strategy: str = "replan", planner: Callable | 
     control_slices = check_int("control_slices", control_slices, 1)
     predict_every = check_int("predict_every", predict_every, 1)
     n_waypoints = check_int("n_waypoints", n_waypoints, 1)
-    for name, v in (("segment_samples", segment_samples),):
-        if v is not None:
-            check_int(name, v, 0)
+    if segment_samples is not None:
+        check_int("segment_samples", segment_samples, 0)
     for name, v, lo_open in (("obs_sigma_km", obs_sigma_km, False),
                              ("warn_tol_km", warn_tol_km, False),
                              ("track_step_km", track_step_km, True)):

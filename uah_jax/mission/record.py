@@ -125,8 +125,11 @@ class Mission:
         options: the driver's options (JSON-able).
         status: ``"complete"`` (reached T), ``"step-limit"`` or ``"interrupted"``.
         plans: the :class:`PlanRecord` s, pre-plan first.
-        track_t: ``[N]`` times of the flown track, h. track_xyz: ``[N, 3]`` its points.
-        threat_t: ``[M]`` times of the true threat states, h (the control steps).
+        track_t: ``[N]`` times of the flown track, h. track_xyz: ``[N, 3]`` its points:
+            the path flown, every waypoint passed and points at most
+            ``options["track_step_km"]`` apart (the control steps' positions among them).
+        threat_t: ``[M]`` times of the true threat states, h (the control steps; the
+            threats move linearly in between for the exposure).
         threat_xy: ``[K, M, 2]`` true threat positions, km.
         observed_xy: ``[K, M, 2]`` their noisy observations, km.
         radius: ``[K + Z]`` R_max, km (a zone's: its margin). kinds: ``[K + Z]`` type
