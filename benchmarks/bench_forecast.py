@@ -176,8 +176,9 @@ def main(argv=None):
     cells = (4.0, 2.0) if args.quick else (4.0, 2.0, 1.0)
     for cell in cells:
         sc = sc2.replace(cell_km=cell)
-        # Zones span twice as many cells on the 1 km grid: give the distance pass the rows.
-        opts = {"distance_rows": 32} if cell < 2 else {}
+        # On the terrain's own grid (the derived default would coarsen 401 nodes to 201);
+        # crops and distance rows follow the cell (uah_jax.defaults_for).
+        opts = {"grid_cell_km": cell}
         first, run, fc = forecast_timing(sc, max(2, reps // 2), **opts)
         res["grid"][sc.grid_shape[0]] = {"wall_s": run, "compile_plus_first_s": first,
                                          "cell_km": cell, "slices": int(fc.times.shape[0]),

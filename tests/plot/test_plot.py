@@ -180,8 +180,9 @@ def test_diffusion_picture_scales():
     # 1 % is two decades below the peak, half a decade above the floor 10**-2.5: 0.5 / 2.5
     assert ims[1].norm(0.01) == pytest.approx(0.2) and ims[1].norm(1.0) == pytest.approx(1.0)
     assert ims[1].norm(1e-3) == pytest.approx(0.0)  # below the floor: the lowest colour
-    # zoomed on the visible nodes x = 15..25 km (centre 20, half width 5 + 4 km margin)
-    np.testing.assert_allclose(fig.axes[0].get_xlim(), (11.0, 29.0))
+    # zoomed on the visible nodes x = 15..25 km (centre 20, half width 5 + a margin of 2 %
+    # of the 40 km map, 0.8 km; 4 km on maps of 200 km and more)
+    np.testing.assert_allclose(fig.axes[0].get_xlim(), (14.2, 25.8))
     with no_jax():
         fig = plot_diffusion_sequence(prob, np.arange(3.0), EXTENT, n_times=3, decades=1)
     assert fig.axes[1].get_images()[0].norm(0.01) == pytest.approx(0.0)  # floor 0.1
@@ -264,3 +265,17 @@ def test_import_uah_jax_does_not_import_matplotlib():
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                        timeout=300)
     assert r.returncode == 0, r.stderr
+
+
+def test_zoom_windows_follow_the_map_size():
+    """The zone zooms keep the paper-sized 4 km margin and 16 km width on large maps and
+    shrink with a small one (2 % and 8 % of its side): a 5 km island's zone is not drawn
+    in a 16 km window."""
+    from uah_jax.plot.forecast import _window
+
+    mask = np.zeros((11, 11), bool)
+    mask[5, 5] = True  # one node at the centre
+    for side, half in ((200.0, 8.0), (400.0, 8.0), (5.0, 0.2)):
+        x0, x1, y0, y1 = _window(mask, (0.0, side, 0.0, side))
+        assert (x1 - x0) == pytest.approx(2 * half) and (y1 - y0) == pytest.approx(2 * half)
+        assert 0.5 * (x0 + x1) == pytest.approx(side / 2)

@@ -44,8 +44,13 @@ def _grid_xy(shape, extent):
     return np.linspace(x0, x1, w), np.linspace(y0, y1, h)
 
 
-def _window(mask, extent, margin_km=4.0, min_km=16.0):
-    """Square (x0, x1, y0, y1) window around the True cells of ``mask [H, W]``."""
+def _window(mask, extent, margin_km=None, min_km=None):
+    """Square (x0, x1, y0, y1) window around the True cells of ``mask [H, W]``, with a
+    margin of 4 km and at least 16 km wide, or 2 % and 8 % of the map's larger side when
+    less (a 5 km island gets a 0.1 km margin and a 0.4 km window, not a 16 km one)."""
+    side = max(extent[1] - extent[0], extent[3] - extent[2])
+    margin_km = min(4.0, 0.02 * side) if margin_km is None else margin_km
+    min_km = min(16.0, 0.08 * side) if min_km is None else min_km
     xs, ys = _grid_xy(mask.shape, extent)
     ii, jj = np.nonzero(mask)
     if ii.size == 0:
