@@ -10,6 +10,17 @@ import jax
 import jax.numpy as jnp
 from jax import lax
 
+from uah_jax.scenario import MotionParams, MotionTable
+
+#: A fast gun that keeps its heading (Table 3's factors near 1, 60 km/h mean): drives
+#: straight onto a path, for the mission tests.
+FAST_GUN = MotionTable(gun=MotionParams(0.98, 0.97, 0.99, 0.45, 0.99, 50.0, 60.0))
+#: A small, cheap forecast for the mission tests (16 particles, 40-cell crops) with the
+#: paper's slice and width pinned: the derived ones (docs/model.md §11) follow these small
+#: worlds' fast threats, and the replanning the tests check was set up for the paper's.
+SMALL_FORECAST = dict(particles=16, crop_cells=40, distance_rows=40, dt_h=2.0 / 60.0,
+                      sigma=2.0)
+
 
 def jittered_line_planner(traces: dict, jitters: int = 48):
     """A cheap planner for mission tests: the best of ``jitters`` random jitters of the

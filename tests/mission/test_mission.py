@@ -3,7 +3,7 @@
 import jax
 import numpy as np
 import pytest
-from helpers import jittered_line_planner
+from helpers import FAST_GUN, SMALL_FORECAST, jittered_line_planner
 
 from uah_jax.mission import (
     Mission,
@@ -15,14 +15,11 @@ from uah_jax.mission import (
 )
 from uah_jax.mission import driver as _driver
 from uah_jax.mission import world as _world
-from uah_jax.scenario import MotionParams, MotionTable, Scenario, TerrainSpec, Threat
+from uah_jax.scenario import MotionTable, Scenario, TerrainSpec, Threat
 from uah_jax.threats import picture as _picture
 from uah_jax.threats.forecast import stages
 
-FAST = MotionTable(gun=MotionParams(0.98, 0.97, 0.99, 0.45, 0.99, 50.0, 60.0))
-# The paper's slice and width, pinned (the derived ones follow these small worlds' fast
-# threats, docs/model.md §11): the replanning these tests check was set up for them.
-FOPTS = dict(particles=16, crop_cells=40, distance_rows=40, dt_h=2.0 / 60.0, sigma=2.0)
+FAST, FOPTS = FAST_GUN, SMALL_FORECAST
 
 
 DEFAULT_MOTION = MotionTable()

@@ -9,7 +9,7 @@ import sys
 import jax
 import numpy as np
 import pytest
-from helpers import jittered_line_planner
+from helpers import FAST_GUN, SMALL_FORECAST, jittered_line_planner
 
 import uah_jax
 from uah_jax.mission import (
@@ -22,7 +22,7 @@ from uah_jax.mission import (
     world_keys,
 )
 from uah_jax.mission import driver as _driver
-from uah_jax.scenario import MotionParams, MotionTable, NoFlyZone, Scenario, TerrainSpec, Threat
+from uah_jax.scenario import NoFlyZone, Scenario, TerrainSpec, Threat
 from uah_jax.threats import picture as _picture
 from uah_jax.threats import polygon_field
 from uah_jax.threats.forecast import stages
@@ -33,10 +33,7 @@ from uah_jax.geo import Geo  # noqa: E402
 # 16 particles of a fast gun leave the small crop now and then (docs/model.md §4.6).
 pytestmark = pytest.mark.filterwarnings("ignore:a particle cloud overflowed its crop")
 
-FAST = MotionTable(gun=MotionParams(0.98, 0.97, 0.99, 0.45, 0.99, 50.0, 60.0))
-# The paper's slice and width, pinned (the derived ones follow these small worlds' fast
-# threats, docs/model.md §11): the replanning these tests check was set up for them.
-FOPTS = dict(particles=16, crop_cells=40, distance_rows=40, dt_h=2.0 / 60.0, sigma=2.0)
+FAST, FOPTS = FAST_GUN, SMALL_FORECAST
 GEO = Geo.local(47.0, 8.0, at_km=(30.0, 30.0))
 # A box across the straight S -> T line (y = 30), margin 1 km.
 BOX = ((27.0, 22.0), (34.0, 22.0), (34.0, 38.0), (27.0, 38.0), (27.0, 22.0))
