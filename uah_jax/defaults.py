@@ -13,8 +13,9 @@ the options derived later from it follow it (a given ``dt_h`` sets the slices th
 are sized for). A mission's record stores what was used (``Mission.options``).
 
 The rules reproduce the paper's values on its own maps (Map 1 and Map 2: 2-minute slices,
-``sigma`` 2 km, 64-cell crops, 48 distance rows, 4 samples per segment, the terrain's
-cells for the forecast), so their results are unchanged.
+``sigma`` 2 km, 0.5 km observation noise, 4 samples per segment at n = 16, the terrain's
+cells for the forecast); only the crops and distance rows grow (83 / 63 cells on Map 1
+against 64 / 48), around clouds that fitted already, which changes no zone or distance.
 """
 
 from __future__ import annotations
@@ -122,8 +123,10 @@ def defaults_for(scenario: Scenario, *, horizon_h: float | None = None,
             forecast's rules; without threats they fall back to the terrain's cell).
         horizon_h: the forecast's horizon, h; default 1.5 × the straight flight time.
         n_waypoints: n of the plans (``segment_samples`` depends on the segment length).
-        **given: explicit values of any :class:`WorldDefaults` field, and the forecast
-            options the rules read (``truncate``, ``sigma_growth``).
+        **given: explicit values of any :class:`WorldDefaults` field (``None``: derive
+            it), and the forecast options the rules read (``truncate``,
+            ``sigma_growth``); other names are ignored, so a forecast's whole options
+            dict can be passed.
 
     Returns:
         :class:`WorldDefaults`.
@@ -134,7 +137,7 @@ def defaults_for(scenario: Scenario, *, horizon_h: float | None = None,
     Examples:
         >>> d = uah_jax.defaults_for(uah_jax.scenarios.map1())
         >>> d.dt_h * 60, d.sigma, d.crop_cells
-        (2.0, 2.0, 64)
+        (2.0, 2.0, 83)
         >>> print(d.table())
     """
     if not isinstance(scenario, Scenario):
@@ -159,8 +162,7 @@ def defaults_for(scenario: Scenario, *, horizon_h: float | None = None,
     r_min = min([t.radius_km for t in threats], default=cell)
     h_nodes, w_nodes = scenario.grid_shape
 
-    horizon = float(given["horizon_h"] if horizon_h is None and "horizon_h" in given
-                    else (1.5 * straight_h if horizon_h is None else horizon_h))
+    horizon = float(1.5 * straight_h if horizon_h is None else horizon_h)
     rules["horizon_h"] = "1.5 x straight S-T flight time" if horizon_h is None else "given"
     dt = pick("dt_h", f"min(2 min, straight flight time / {_STEPS_PER_FLIGHT})",
               lambda: min(PAPER_DT_H, straight_h / _STEPS_PER_FLIGHT))
