@@ -394,26 +394,10 @@ def _heights(spec: TerrainSpec, shape: tuple[int, int], extent: tuple[float, flo
 _GROUND_TOL_M = 1e-3
 
 
-def _ground_height(heights: np.ndarray, cell_km: float, x_min: float, y_min: float,
-                  x: float, y: float) -> float:
-    """Bilinear ground height (m) at ``(x, y)`` km of the node-centred grid ``heights``,
-    clamped at the border, in float64: the same surface as :meth:`uah_jax.Terrain.height`
-    (docs/model.md §1, units and frames)."""
-    h = np.asarray(heights, dtype=np.float64)
-    rows, cols = h.shape
-    u = min(max((x - x_min) / cell_km, 0.0), cols - 1.0)
-    v = min(max((y - y_min) / cell_km, 0.0), rows - 1.0)
-    j0 = min(int(math.floor(u)), cols - 2)
-    i0 = min(int(math.floor(v)), rows - 2)
-    fu, fv = u - j0, v - i0
-    top = h[i0, j0] + fu * (h[i0, j0 + 1] - h[i0, j0])
-    bot = h[i0 + 1, j0] + fu * (h[i0 + 1, j0 + 1] - h[i0 + 1, j0])
-    return float(top + fv * (bot - top))
-
-
 def _check_above_ground(name: str, point, heights, cell_km, x_min, y_min, h_safe) -> None:
     """Raises ``ValueError`` when ``point`` (x km, y km, z m) is under the terrain."""
-    ground = _ground_height(heights, cell_km, x_min, y_min, point[0], point[1])
+    ground = float(_terrain.ground_height(heights, point[0], point[1], x_min=x_min,
+                                          y_min=y_min, cell_km=cell_km))
     z = float(point[2])
     if z < ground - _GROUND_TOL_M:
         raise ValueError(

@@ -23,7 +23,8 @@ from typing import NamedTuple
 import jax.numpy as jnp
 import numpy as np
 
-__all__ = ["Terrain", "height_by_columns", "generate", "load_heights", "TERRAIN_STYLES"]
+__all__ = ["Terrain", "height_by_columns", "ground_height", "generate", "load_heights",
+           "TERRAIN_STYLES"]
 
 
 class Terrain(NamedTuple):
@@ -111,6 +112,36 @@ def bilinear(grid, u, v):
     top = g00 + fu * (g01 - g00)
     bot = g10 + fu * (g11 - g10)
     return top + fv * (bot - top)
+
+
+def ground_height(heights, x, y, *, x_min: float = 0.0, y_min: float = 0.0,
+                  cell_km: float = 1.0) -> np.ndarray:
+    """Bilinear terrain height (m) at ``(x, y)`` km, clamped at the border, in NumPy.
+
+    The same interpolation as :meth:`Terrain.height`, in float64 NumPy (no JAX): for plots
+    and for host-side checks such as a scenario's S and T above the ground.
+
+    Args:
+        heights: ``[H, W]`` heights, m; node ``(i, j)`` at
+            ``(x_min + j * cell_km, y_min + i * cell_km)``.
+        x, y: broadcastable arrays of positions, km.
+        x_min, y_min: position of node ``(0, 0)``, km.
+        cell_km: node spacing, km.
+
+    Returns:
+        Heights, m, float64, of the broadcast shape of ``x`` and ``y``.
+    """
+    g = np.asarray(heights, np.float64)
+    h, w = g.shape
+    u = np.clip((np.asarray(x, np.float64) - x_min) / cell_km, 0.0, w - 1.0)
+    v = np.clip((np.asarray(y, np.float64) - y_min) / cell_km, 0.0, h - 1.0)
+    u, v = np.broadcast_arrays(u, v)
+    j0 = np.clip(np.floor(u).astype(np.int64), 0, w - 2)
+    i0 = np.clip(np.floor(v).astype(np.int64), 0, h - 2)
+    fu, fv = u - j0, v - i0
+    top = g[i0, j0] * (1.0 - fu) + g[i0, j0 + 1] * fu
+    bottom = g[i0 + 1, j0] * (1.0 - fu) + g[i0 + 1, j0 + 1] * fu
+    return top * (1.0 - fv) + bottom * fv
 
 
 def height_by_columns(terrain: Terrain, x, y):

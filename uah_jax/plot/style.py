@@ -19,6 +19,7 @@ import numpy as np
 
 from uah_jax._io import atomic_write
 from uah_jax.scenario import THREAT_KINDS
+from uah_jax.terrain import ground_height  # re-exported: the plots sample the relief with it
 
 __all__ = [
     "THREAT_COLOURS", "THREAT_CYCLE", "PATH_COLOURS", "pyplot", "finish_map_axes",
@@ -147,35 +148,6 @@ def map_extent(scenario) -> tuple[float, float, float, float]:
     """``(x_min, x_max, y_min, y_max)`` km of a scenario's map (its terrain nodes)."""
     x0, x1, y0, y1, _, _ = scenario.bounds
     return (x0, x1, y0, y1)
-
-
-def ground_height(heights, x, y, *, x_min: float = 0.0, y_min: float = 0.0,
-                  cell_km: float = 1.0) -> np.ndarray:
-    """Bilinear terrain height (m) at ``(x, y)`` km, clamped at the border, in NumPy.
-
-    The same interpolation as :meth:`uah_jax.Terrain.height`, for plots (no JAX).
-
-    Args:
-        heights: ``[H, W]`` heights, m; node ``(i, j)`` at
-            ``(x_min + j * cell_km, y_min + i * cell_km)``.
-        x, y: broadcastable arrays of positions, km.
-        x_min, y_min: position of node ``(0, 0)``, km.
-        cell_km: node spacing, km.
-
-    Returns:
-        Heights, m, float64, of the broadcast shape of ``x`` and ``y``.
-    """
-    g = np.asarray(heights, np.float64)
-    h, w = g.shape
-    u = np.clip((np.asarray(x, np.float64) - x_min) / cell_km, 0.0, w - 1.0)
-    v = np.clip((np.asarray(y, np.float64) - y_min) / cell_km, 0.0, h - 1.0)
-    u, v = np.broadcast_arrays(u, v)
-    j0 = np.clip(np.floor(u).astype(np.int64), 0, w - 2)
-    i0 = np.clip(np.floor(v).astype(np.int64), 0, h - 2)
-    fu, fv = u - j0, v - i0
-    top = g[i0, j0] * (1.0 - fu) + g[i0, j0 + 1] * fu
-    bottom = g[i0 + 1, j0] * (1.0 - fu) + g[i0 + 1, j0 + 1] * fu
-    return top * (1.0 - fv) + bottom * fv
 
 
 def save_figure(fig, path, *, dpi: int = 110) -> str:
