@@ -29,9 +29,23 @@ def test_grid_takes_every_fth_node_and_covers_the_map():
     np.testing.assert_array_equal(gh[:8, :13], h[0:29:4, 0:49:4])
     np.testing.assert_array_equal(gh[:8, 13], h[0:29:4, 52])  # past the edge: the edge
     np.testing.assert_array_equal(gh[8, :13], h[31, 0:49:4])
-    assert forecast_grid(s, None) is forecast_grid(s, 0.2)  # the terrain's own grid
+    own = forecast_grid(s, None)  # the terrain's own grid
+    np.testing.assert_array_equal(np.asarray(own.heights), h)
+    np.testing.assert_array_equal(np.asarray(forecast_grid(s, 0.2).heights), h)
     with pytest.raises(ValueError, match="whole multiple"):
         forecast_grid(s, 0.3)
+
+
+def test_a_grid_first_built_while_tracing_does_not_leak_tracers():
+    # The subsampled grid is cached per scenario; a first call under jit must not leave
+    # tracers in the cache for the next, untraced call (a ConcretizationTypeError or an
+    # UnexpectedTracerError when it did).
+    s = _fine().replace(name="fine-traced")  # a scenario no other test has cached
+    f = jax.jit(lambda z: forecast_grid(s, 0.8).heights + z)
+    inside = np.asarray(f(0.0))
+    outside = forecast_grid(s, 0.8)
+    assert float(outside.cell_km) == pytest.approx(0.8)
+    np.testing.assert_array_equal(np.asarray(outside.heights), inside)
 
 
 def test_unset_options_are_derived_and_given_ones_kept():

@@ -96,24 +96,36 @@ def forecast_grid(scenario: Scenario, grid_cell_km: float | None = None) -> Terr
     Raises:
         ValueError: ``grid_cell_km`` not a whole multiple of the terrain's cell.
     """
+    fi = _grid_factor(scenario, grid_cell_km)
+    if fi == 1:
+        return scenario.terrain_model()
+    x0, _, y0 = scenario.bounds[:3]
+    return Terrain.from_array(_subsampled(scenario, fi), float(scenario.cell_km) * fi, x0, y0)
+
+
+def _grid_factor(scenario: Scenario, grid_cell_km) -> int:
+    """f of :func:`forecast_grid` (a Python int: no array is built, so it is safe while
+    tracing)."""
     cell = float(scenario.cell_km)
     f = 1.0 if grid_cell_km is None else float(grid_cell_km) / cell
     fi = int(round(f))
     if fi < 1 or abs(f - fi) > 1e-6 * max(1.0, f):
         raise ValueError(f"`grid_cell_km` (={grid_cell_km!r}) must be a whole multiple of "
                          f"the terrain's cell_km ({cell} km)")
-    return _subsampled(scenario, fi)
+    return fi
 
 
 @functools.lru_cache(maxsize=16)
-def _subsampled(scenario: Scenario, f: int) -> Terrain:
-    if f == 1:
-        return scenario.terrain_model()
+def _subsampled(scenario: Scenario, f: int) -> np.ndarray:
+    """Every f-th node of the terrain, padded past its edge (NumPy, read-only). The cache
+    holds NumPy only: a Terrain built while tracing holds tracers and must not outlive
+    the trace."""
     h = scenario.heights()
     rows = np.minimum(np.arange(-(-(h.shape[0] - 1) // f) + 1) * f, h.shape[0] - 1)
     cols = np.minimum(np.arange(-(-(h.shape[1] - 1) // f) + 1) * f, h.shape[1] - 1)
-    x0, _, y0 = scenario.bounds[:3]
-    return Terrain.from_array(h[np.ix_(rows, cols)], scenario.cell_km * f, x0, y0)
+    out = h[np.ix_(rows, cols)]
+    out.setflags(write=False)
+    return out
 
 
 class PreparedForecast(NamedTuple):
@@ -157,8 +169,7 @@ def prepare_forecast(scenario: Scenario, horizon_h: float | None = None,
                           else horizon_h, 0.0, lo_open=True)
     opts = split_options(resolve_options(scenario, horizon, options))
     cfg, fp, host = opts
-    grid = forecast_grid(scenario, host.grid_cell_km)
-    gcell = float(grid.cell_km)
+    gcell = float(scenario.cell_km) * _grid_factor(scenario, host.grid_cell_km)
     n_slices = int(math.ceil(horizon / host.dt_h - 1e-9)) + 1
     slots = threat_slots(scenario, host.pad_to)
     k = slots.size
@@ -214,7 +225,7 @@ def forecast_inputs_at(prepared: PreparedForecast, t0=0.0,
         flat = jnp.asarray(fp.flat_deg, f32) * f32(math.pi / 180.0)
     else:
         flat = jnp.asarray(math.radians(float(fp.flat_deg)), f32)
-    cell = float(forecast_grid(scenario, host.grid_cell_km).cell_km)
+    cell = float(scenario.cell_km) * _grid_factor(scenario, host.grid_cell_km)
     look = jnp.asarray(fp.lookahead_cells * cell, f32)
     active = jnp.asarray(slots.active)
     mobile = active & ~(host.hold_stopped & (init.speed == 0.0))
