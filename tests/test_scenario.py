@@ -208,8 +208,115 @@ def test_bad_json_messages(tmp_path):
     d = uah_jax.scenarios.map1().to_dict()
     d["threats"][1]["intention"] = 7
     p.write_text(json.dumps(d))
-    with pytest.raises(ValueError, match=r"`intention` \(=7\) must be 1 or 2"):
+    with pytest.raises(ValueError, match=r"`threats\[1\]\.intention` \(=7\) must be 1 or 2"):
         Scenario.from_json(p)
+
+
+def _map1_dict_with(change):
+    d = json.loads(json.dumps(uah_jax.scenarios.map1().to_dict()))
+    change(d)
+    return d
+
+
+_GUN = {"c1": 0.6, "c2": 0.4, "tau1": 0.6, "tau2": 0.35, "zeta": 0.6, "max_slope_deg": 50.0,
+        "mean_speed_kmh": 35.0}
+_TRIANGLE = [[[[10, 10], [30, 10], [20, 30], [10, 10]]]]
+
+
+@pytest.mark.parametrize("change, message", [
+    (lambda d: d.update(bounds="0,10,0,10,0,1000"),
+     "`bounds` (='0,10,0,10,0,1000') must be a sequence of 6 numbers"),
+    (lambda d: d.update(bounds=[0, 10, 0, "10", 0, 1000]),
+     "`bounds` (=[0, 10, 0, '10', 0, 1000]) must be a sequence of 6 numbers"),
+    (lambda d: d.update(start=5), "`start` (=5) must be a sequence of 3 numbers"),
+    (lambda d: d.pop("bounds"), "scenario: missing required field(s) `bounds`"),
+    (lambda d: [d.pop(k) for k in ("name", "target")],
+     "scenario: missing required field(s) `name`, `target`"),
+    (lambda d: d.update(name=7), "`name` (=7) must be a string"),
+    (lambda d: d["threats"][1].update(radius_km=-0.1),
+     "`threats[1].radius_km` (=-0.1) must be > 0"),
+    (lambda d: d["threats"][2].update(x="west"), "`threats[2].x` (='west') must be a number"),
+    (lambda d: d["threats"][3].update(name=3), "`threats[3].name` (=3) must be a string"),
+    (lambda d: d["threats"][0].pop("kind"), "`threats[0]`: missing required field(s) `kind`"),
+    (lambda d: d.update(threats={"kind": "gun"}),
+     "`threats` (={'kind': 'gun'}) must be a list of JSON objects"),
+    (lambda d: d["threats"].__setitem__(1, "radar"),
+     "`threats[1]` (='radar') must be a JSON object"),
+    (lambda d: d["uah"].update(speed_kmh=0), "`uah.speed_kmh` (=0) must be > 0"),
+    (lambda d: d["cost"].update(w1=-1), "`cost.w1` (=-1) must be >= 0"),
+    (lambda d: d["motion"].update(gun={**_GUN, "c1": 2}),
+     "`motion.gun.c1` (=2) must be in (0, 1) (eqs. 4, 9)"),
+    (lambda d: d["motion"].update(gun={"c1": 0.5}),
+     "`motion.gun`: missing required field(s) `c2`, `tau1`, `tau2`, `zeta`, `max_slope_deg`, "
+     "`mean_speed_kmh`"),
+    (lambda d: d["terrain"].update(style="alps"),
+     "`terrain.style` (='alps') must be one of ['flat', 'map1', 'map2']"),
+    (lambda d: d["terrain"].update(geo={"crs": "EPSG:32633", "origin_e": "x"}),
+     "`terrain.geo.origin_e` (='x') must be a finite number"),
+    (lambda d: d["terrain"].update(geo={"origin_e": 1.0}),
+     "`terrain.geo`: missing required field(s) `crs`"),
+    (lambda d: d.update(terrain="flat"), "`terrain` (='flat') must be a JSON object"),
+    (lambda d: d.update(zones=[{"polygons": _TRIANGLE, "name": "A", "margin_km": -1}]),
+     "`zones[0].margin_km` (=-1) must be > 0"),
+    (lambda d: d.update(zones=[{"polygons": _TRIANGLE}, {"polygons": _TRIANGLE,
+                                                          "kind": "wall"}]),
+     "`zones[1].kind` (='wall') must be one of ('radar', 'missile', 'gun')"),
+    (lambda d: d.update(zones=[{"polygons": [[[[0, 0], [10, 0], [0, 10], [10, 10], [0, 0]]]],
+                                "name": "A"}]),
+     "zones[0] ('A'): self-intersection: edge 1 (10, 0) -> (0, 10) meets edge 3 (10, 10) "
+     "-> (0, 0)"),
+])
+def test_json_messages_name_the_field_by_its_path(tmp_path, change, message):
+    d = _map1_dict_with(change)
+    with pytest.raises(ValueError) as e:  # a wrong type in a JSON file is a bad value too
+        Scenario.from_dict(d)
+    assert str(e.value) == message
+    for leak in ("\n", "Traceback", "__init__", "could not convert", "positional argument"):
+        assert leak not in str(e.value)
+    p = tmp_path / "s.json"  # the same through a file
+    p.write_text(json.dumps(d))
+    with pytest.raises(ValueError, match=re.escape(message)):
+        Scenario.from_json(p)
+
+
+def test_python_construction_keeps_bare_field_names():
+    # Outside from_dict a value has no path: the rule names the bare field.
+    with pytest.raises(ValueError, match=r"^`radius_km` \(=-0.1\) must be > 0$"):
+        Threat("radar", 1.0, 1.0, radius_km=-0.1)
+    with pytest.raises(ValueError, match=r"^`speed_kmh` \(=0.0\) must be > 0$"):
+        UAHParams(speed_kmh=0.0)
+    with pytest.raises(TypeError, match=r"^`bounds` \(='0,1,0,1,0,1'\) must be a sequence"):
+        _base(bounds="0,1,0,1,0,1")
+    from uah_jax.scenario import NoFlyZone
+
+    with pytest.raises(ValueError, match=r"^`zone 'A'.kind` \(='wall'\)"):
+        NoFlyZone(polygons=_TRIANGLE, name="A", kind="wall")
+
+
+_OLD_THREAT_KEYS = ["kind", "x", "y", "heading_deg", "speed_kmh", "intention", "radius_km"]
+
+
+def test_threat_name_is_left_out_of_the_json_when_empty(tmp_path):
+    t = Threat("gun", 10.0, 10.0)
+    assert t.name == ""
+    with pytest.raises(ValueError, match=r"`name` \(=5\) must be a string"):
+        Threat("gun", 10.0, 10.0, name=5)
+    # The presets write what they wrote before names existed: the same keys, in order.
+    for s in (uah_jax.scenarios.map1(), uah_jax.scenarios.map2()):
+        d = s.to_dict()
+        assert [list(td) for td in d["threats"]] == [_OLD_THREAT_KEYS] * len(s.threats)
+        assert Scenario.from_dict(d) == s
+    # A named threat keeps its name (the last key) through JSON.
+    s = _base(threats=(Threat("gun", 10.0, 10.0, name="SA-6"), Threat("radar", 20.0, 20.0)))
+    d = s.to_dict()
+    assert list(d["threats"][0]) == _OLD_THREAT_KEYS + ["name"]
+    assert d["threats"][0]["name"] == "SA-6" and "name" not in d["threats"][1]
+    s.to_json(tmp_path / "s.json")
+    back = Scenario.from_json(tmp_path / "s.json")
+    assert back == s and back.threats[0].name == "SA-6"
+    # from_dict accepts an explicit empty name as well.
+    d["threats"][1]["name"] = ""
+    assert Scenario.from_dict(d) == s
 
 
 # -- JSON round trips ---------------------------------------------------------------------
@@ -369,3 +476,14 @@ def test_real_dem_scenario_plans(tmp_path):
     t = uah_jax.cost_terms(p, E)
     assert float(t.g3) == 0.0  # 400 m clears a terrain topping at 296 m + 20 m
     assert np.isfinite(float(uah_jax.path_cost(p, E)))
+
+
+def test_terrain_replace_places_the_same_heights_on_the_globe():
+    from uah_jax.georef import Geo
+
+    s = uah_jax.scenarios.map1()
+    placed = s.replace(terrain=s.terrain.replace(geo=Geo.local(-10.49, 105.61)))
+    assert placed.terrain.seed == s.terrain.seed and placed.geo is not None
+    np.testing.assert_array_equal(placed.heights(), s.heights())
+    with pytest.raises(ValueError, match="terrain.style"):
+        s.terrain.replace(style="nope")

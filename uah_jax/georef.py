@@ -28,7 +28,7 @@ import numpy as np
 
 from uah_jax._deps import require
 
-__all__ = ["Geo", "WGS84"]
+__all__ = ["Geo", "WGS84", "lonlat_transform"]
 
 #: The CRS of latitudes and longitudes everywhere in :mod:`uah_jax.geo`.
 WGS84 = "EPSG:4326"
@@ -147,6 +147,38 @@ def _crs(crs: str):
 def _transformer(src: str, dst: str):
     pyproj = require("pyproj")
     return pyproj.Transformer.from_crs(_crs(src), _crs(dst), always_xy=True)
+
+
+def lonlat_transform(crs: str, where: str):
+    """A function ``(x, y) -> (lon, lat)`` from ``crs`` to WGS84 degrees, or ``None`` when
+    ``crs`` is WGS84 longitude/latitude already (needs pyproj).
+
+    Positions are taken in ``x, y`` order whatever the axis order the CRS's definition
+    states (``always_xy``): ``EPSG:4326`` positions are ``[lon, lat]``, as GeoJSON writes
+    them and GDAL reads them.
+
+    Args:
+        crs: any CRS string pyproj accepts (``"EPSG:3857"``,
+            ``"urn:ogc:def:crs:EPSG::3857"``, ``"urn:ogc:def:crs:OGC:1.3:CRS84"``).
+        where: what to call its owner in an error message.
+
+    Raises:
+        ValueError: ``crs`` is not a CRS pyproj understands.
+    """
+    pyproj = require("pyproj")
+    try:
+        c = pyproj.CRS.from_user_input(crs)
+    except pyproj.exceptions.CRSError:
+        raise ValueError(f"{where}: {crs!r} is not a CRS pyproj understands") from None
+    if c.equals(_crs("OGC:CRS84"), ignore_axis_order=True):
+        return None
+    tf = pyproj.Transformer.from_crs(c, _crs(WGS84), always_xy=True)
+
+    def to_lonlat(x, y):
+        lon, lat = tf.transform(np.asarray(x, np.float64), np.asarray(y, np.float64))
+        return np.asarray(lon, np.float64), np.asarray(lat, np.float64)
+
+    return to_lonlat
 
 
 def check_projected(crs: str, where: str) -> None:

@@ -11,6 +11,16 @@
   to its EPSG code by pyproj where one exists (else kept as WKT);
 * the nodata value from ``GDAL_NODATA`` (tag 42113); non-finite heights are nodata too.
 
+Before tifffile sees the file, :func:`inspect_tiff` reads its header and first image
+directory with plain ``struct`` (no optional dependency) and checks that every byte they
+point to is there, so each bad file gets one line naming it and what is wrong: not a
+TIFF at all (its first bytes shown, e.g. a PNG renamed ``.tif``), truncated (the byte the
+file ends at and the byte its directory, tag values or pixel data run to), or pixels in
+a compression that cannot be decoded here (named, with the fix: ``pip install
+imagecodecs`` only when tifffile says that codec needs it, else re-saving it with
+``gdal_translate -co COMPRESS=DEFLATE``). :attr:`TiffInfo.georeferenced` is how
+:meth:`uah_jax.TerrainSpec.from_file` tells a GeoTIFF from a plain height image.
+
 The grid is turned so that **+x is east and +y is north** whatever the file's row and
 column order (a north-up file, row 0 at the north, has its rows reversed): row 0 of
 :attr:`GeoRaster.heights` is the southern edge, column 0 the western one, as the
@@ -35,6 +45,7 @@ import functools
 import logging
 import math
 import os
+import struct
 import warnings
 from typing import NamedTuple
 
@@ -43,7 +54,8 @@ import numpy as np
 from uah_jax._deps import require
 from uah_jax.georef import Geo, check_projected
 
-__all__ = ["GeoRaster", "read_geotiff", "read_geotiff_cached", "NODATA_RULES"]
+__all__ = ["GeoRaster", "read_geotiff", "read_geotiff_cached", "NODATA_RULES", "TiffInfo",
+           "inspect_tiff"]
 
 #: What to do with nodata nodes: fill with the nearest valid height, or refuse the file.
 NODATA_RULES = ("nearest", "error")
@@ -51,6 +63,189 @@ NODATA_RULES = ("nearest", "error")
 _USER_DEFINED = 32767
 _TAG_SCALE, _TAG_TIE, _TAG_MATRIX = 33550, 33922, 34264
 _TAG_KEYS, _TAG_DOUBLES, _TAG_ASCII, _TAG_NODATA = 34735, 34736, 34737, 42113
+
+
+# ---------------------------------------------------------------------------------------
+# The file's structure, checked before any decoder sees it
+# ---------------------------------------------------------------------------------------
+
+_MAGIC = {b"II*\x00": ("<", False), b"MM\x00*": (">", False),
+          b"II+\x00": ("<", True), b"MM\x00+": (">", True)}
+#: Bytes per value of each TIFF field type (TIFF 6.0 §2, BigTIFF's 16-18).
+_TYPE_SIZE = {1: 1, 2: 1, 3: 2, 4: 4, 5: 8, 6: 1, 7: 1, 8: 2, 9: 4, 10: 8, 11: 4, 12: 8,
+              13: 4, 16: 8, 17: 8, 18: 8}
+_INT_TYPE = {3: "H", 4: "I", 13: "I", 16: "Q", 18: "Q"}
+#: What a file that is not a TIFF usually is, by its first bytes.
+_OTHER_FORMATS = ((b"\x89PNG", "a PNG image"), (b"\xff\xd8\xff", "a JPEG image"),
+                  (b"GIF8", "a GIF image"), (b"%PDF", "a PDF document"),
+                  (b"PK\x03\x04", "a zip archive"), (b"\x93NUMPY", "a NumPy .npy array"),
+                  (b"\x1f\x8b", "a gzip archive"), (b"<", "XML or HTML text"),
+                  (b"{", "JSON text"))
+_TAG_COMPRESSION, _TAG_STRIPS, _TAG_STRIP_BYTES = 259, 273, 279
+_TAG_TILES, _TAG_TILE_BYTES = 324, 325
+_REFETCH = "copy or download it again"
+_RESAVE = "re-save it with gdal_translate -co COMPRESS=DEFLATE in.tif out.tif"
+
+
+class TiffInfo(NamedTuple):
+    """What :func:`inspect_tiff` found in a TIFF's header and first image directory.
+
+    Attributes:
+        path: the file.
+        size: its length, bytes.
+        bigtiff: a BigTIFF (64-bit offsets).
+        tags: the tag codes of the first image directory.
+        compression: the Compression tag's value (1 = none, 5 = LZW, 8 = Deflate, ...).
+    """
+
+    path: str
+    size: int
+    bigtiff: bool
+    tags: frozenset
+    compression: int
+
+    @property
+    def georeferenced(self) -> bool:
+        """Whether the file places its pixels on the Earth: a ``ModelTransformationTag``,
+        or a ``ModelTiepointTag`` (with its ``ModelPixelScaleTag``) — a GeoTIFF, read
+        with :func:`read_geotiff`; a TIFF without them is a plain height image."""
+        return _TAG_MATRIX in self.tags or _TAG_TIE in self.tags
+
+
+def _truncated(path: str, size: int, need: int, what: str, at_least: bool = False):
+    verb = "need" if what in ("tag values", "pixel data") else "needs"
+    return ValueError(f"{path!r} is truncated: it ends at byte {size} of the {need}"
+                      f"{' or more' if at_least else ''} bytes that its {what} {verb} "
+                      f"({_REFETCH})")
+
+
+def _not_a_tiff(path: str, head: bytes) -> ValueError:
+    if not head:
+        return ValueError(f"{path!r} is not a TIFF file (it is empty: 0 bytes)")
+    what = next((name for sig, name in _OTHER_FORMATS if head.startswith(sig)), None)
+    why = (f"it is {what}" if what else
+           "a TIFF starts with b'II*\\x00' or b'MM\\x00*'")
+    return ValueError(f"{path!r} is not a TIFF file (its first bytes are {head[:8]!r}: "
+                      f"{why})")
+
+
+def inspect_tiff(path) -> TiffInfo:
+    """Checks a TIFF's structure without decoding it (module docstring).
+
+    Reads the header and the first image directory, and checks that the file holds every
+    byte they point to: the directory, the tag values stored outside it, and each strip
+    or tile of pixel data. Needs no optional dependency.
+
+    Args:
+        path: the file.
+
+    Returns:
+        A :class:`TiffInfo`.
+
+    Raises:
+        FileNotFoundError: the file is missing. OSError: it cannot be read.
+        ValueError: not a TIFF (the message shows its first bytes), truncated (the byte
+            the file ends at and the byte it needs), or a damaged image directory; one
+            line that names the file.
+    """
+    path = os.fspath(path)
+    if not os.path.exists(path):
+        raise FileNotFoundError(f"TIFF file not found: {path!r}")
+    with open(path, "rb") as fh:
+        size = os.fstat(fh.fileno()).st_size
+
+        def read(offset: int, n: int, what: str, at_least: bool = False) -> bytes:
+            if offset + n > size:
+                raise _truncated(path, size, offset + n, what, at_least)
+            fh.seek(offset)
+            return fh.read(n)
+
+        head = fh.read(16)
+        if head[:4] not in _MAGIC:
+            raise _not_a_tiff(path, head)
+        order, big = _MAGIC[head[:4]]
+        if big:
+            first = struct.unpack(order + "Q", read(8, 8, "header"))[0]
+            count_fmt, entry_size, inline = "Q", 20, 8
+            entry_fmt = order + "HHQ8s"
+        else:
+            first = struct.unpack(order + "I", read(4, 4, "header"))[0]
+            count_fmt, entry_size, inline = "H", 12, 4
+            entry_fmt = order + "HHI4s"
+        if first == 0:
+            raise ValueError(f"{path!r} is a TIFF file with no image (its first image "
+                             "directory offset is 0)")
+        csize = struct.calcsize(count_fmt)
+        n = struct.unpack(order + count_fmt,
+                          read(first, csize, "image directory", at_least=True))[0]
+        if n == 0:
+            raise ValueError(f"{path!r} is a damaged TIFF file: its first image directory "
+                             f"(at byte {first}) has no entries")
+        raw = read(first + csize, n * entry_size, "image directory")
+        tags: dict[int, tuple] = {}
+        need, need_what = 0, "tag values"
+        for k in range(n):
+            tag, typ, count, value = struct.unpack_from(entry_fmt, raw, k * entry_size)
+            nbytes = count * _TYPE_SIZE.get(typ, 0)
+            if nbytes > inline:
+                offset = struct.unpack(order + ("Q" if big else "I"), value)[0]
+                need = max(need, offset + nbytes)
+            tags[tag] = (typ, count, value, nbytes)
+        if need > size:
+            raise _truncated(path, size, need, "tag values")
+
+        def ints(tag: int) -> list[int]:
+            typ, count, value, nbytes = tags[tag]
+            if typ not in _INT_TYPE:
+                raise ValueError(f"{path!r} is a damaged TIFF file: tag {tag} has field type "
+                                 f"{typ}, not an integer type")
+            data = value[:nbytes] if nbytes <= inline else read(
+                struct.unpack(order + ("Q" if big else "I"), value)[0], nbytes, "tag values")
+            return list(struct.unpack(f"{order}{count}{_INT_TYPE[typ]}", data))
+
+        compression = ints(_TAG_COMPRESSION)[0] if _TAG_COMPRESSION in tags else 1
+        for offsets_tag, counts_tag in ((_TAG_STRIPS, _TAG_STRIP_BYTES),
+                                        (_TAG_TILES, _TAG_TILE_BYTES)):
+            if offsets_tag in tags and counts_tag in tags:
+                ends = [o + c for o, c in zip(ints(offsets_tag), ints(counts_tag)) if c > 0]
+                if ends and max(ends) > need:
+                    need, need_what = max(ends), "pixel data"
+        if need > size:
+            raise _truncated(path, size, need, need_what)
+    return TiffInfo(path, size, big, frozenset(tags), compression)
+
+
+def _compression_name(code) -> str:
+    try:
+        from tifffile import COMPRESSION
+
+        return COMPRESSION(int(code)).name
+    except (ImportError, ValueError, TypeError):
+        return str(getattr(code, "name", code))
+
+
+def _undecodable(path: str, compression, err: BaseException | None, reader: str) -> ValueError:
+    """The one-line error for pixels that no reader here could decode.
+
+    Args:
+        path: the file (already checked whole by :func:`inspect_tiff`).
+        compression: the TIFF Compression code.
+        err: the reader's exception (tifffile's says when a codec needs imagecodecs).
+        reader: who tried, for the message (``"tifffile or Pillow"``, ``"Pillow"``).
+    """
+    code = int(compression)
+    name = _compression_name(code)
+    text = "" if err is None else str(err)
+    if isinstance(err, ImportError) or "imagecodecs" in text:
+        return ValueError(f"{path!r} has {name}-compressed pixels (TIFF compression {code}), "
+                          f"which {reader} cannot decode here without the imagecodecs "
+                          f"package: pip install imagecodecs, or {_RESAVE}")
+    if name == str(code):
+        return ValueError(f"{path!r} uses TIFF compression {code}, which is not one {reader} "
+                          f"knows; {_RESAVE}")
+    return ValueError(f"{path!r} has {name}-compressed pixels (TIFF compression {code}) that "
+                      f"{reader} cannot decode (a damaged file, or a variant not supported "
+                      f"here); {_RESAVE}")
 
 
 class GeoRaster(NamedTuple):
@@ -195,10 +390,7 @@ def _pillow_pixels(path: str, compression, err) -> np.ndarray:
         with Image.open(path) as img:
             return np.asarray(img)
     except Exception:  # noqa: BLE001 - any decoder failure: report tifffile's reason
-        name = getattr(compression, "name", compression)
-        raise ValueError(f"GeoTIFF {path!r}: cannot decode its {name} compressed pixels "
-                         f"({err}); install imagecodecs (pip install imagecodecs) or "
-                         "rewrite it uncompressed (gdal_translate -co COMPRESS=NONE)") from None
+        raise _undecodable(path, compression, err, "tifffile or Pillow") from None
 
 
 def read_geotiff(path, *, nodata: str = "nearest", crs: str | None = None) -> GeoRaster:
@@ -215,7 +407,9 @@ def read_geotiff(path, *, nodata: str = "nearest", crs: str | None = None) -> Ge
 
     Raises:
         FileNotFoundError: the file is missing.
-        ValueError: not a 2-D single-band raster, no georeferencing, a rotated or
+        ValueError: not a TIFF, truncated, or pixels in a compression that cannot be
+            decoded here (:func:`inspect_tiff`; one line naming the file); not a 2-D
+            single-band raster, no georeferencing, a rotated or
             sheared transform, non-square pixels, a geographic or non-metre CRS, a CRS
             that cannot be identified, nodata with ``nodata="error"``, or no valid node.
         ImportError: without the ``geo`` extra.
@@ -227,21 +421,30 @@ def read_geotiff(path, *, nodata: str = "nearest", crs: str | None = None) -> Ge
     """
     if nodata not in NODATA_RULES:
         raise ValueError(f"`nodata` (={nodata!r}) must be one of {NODATA_RULES}")
-    tifffile = require("tifffile")
     path = os.fspath(path)
     if not os.path.exists(path):
         raise FileNotFoundError(f"GeoTIFF not found: {path!r}")
+    info = inspect_tiff(path)  # not a TIFF, truncated: one line, before tifffile
+    tifffile = require("tifffile")
     log = logging.getLogger("tifffile")
     level = log.level
     log.setLevel(logging.CRITICAL)  # tifffile logs its own (failed) GDAL_NODATA parse
     try:
-        with tifffile.TiffFile(path) as tif:
+        try:
+            tif = tifffile.TiffFile(path)
+        except Exception as e:  # noqa: BLE001 - inspect_tiff passed: a damaged directory
+            why = str(e) if isinstance(e, tifffile.TiffFileError) else type(e).__name__
+            raise ValueError(f"{path!r} is a damaged TIFF file: tifffile cannot read its "
+                             f"image directory ({why})") from None
+        with tif:
             page = tif.pages.first
             tags = {t.code: t.value for t in page.tags.values()}
             try:
                 arr = page.asarray()
-            except (KeyError, ValueError, ImportError, NotImplementedError) as e:
-                arr = _pillow_pixels(path, page.compression, e)
+            except MemoryError:
+                raise
+            except Exception as e:  # noqa: BLE001 - a codec missing or failing
+                arr = _pillow_pixels(path, info.compression, e)
     finally:
         log.setLevel(level)
     arr = np.asarray(arr)

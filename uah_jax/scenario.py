@@ -7,15 +7,24 @@ parameters of Table 3. Everything is checked when the object is built, with an e
 that names the field and shows the bad value; building one does no I/O, so a DEM file is
 read, and checked against the bounds, when its heights are first asked for
 (:meth:`Scenario.heights`, cached), and S and T are checked then to be at or above the
-ground under them (an end point under the terrain is an impossible problem).
+ground under them (an end point under the terrain is an impossible problem). (Only
+:meth:`TerrainSpec.from_file` reads a little: a ``.tif``'s header and tags, to tell a
+GeoTIFF, which it georeferences as :meth:`TerrainSpec.from_geotiff` does.)
 :meth:`Scenario.to_json` and :meth:`Scenario.from_json` round-trip exactly (no pickle,
 no eval).
+
+Messages name the field by its path in the JSON form: built by :meth:`Scenario.from_dict`,
+a bad threat radius reads `` `threats[1].radius_km` (=-0.1) must be > 0 ``, a missing
+field ``scenario: missing required field(s) `bounds` ``; built directly in Python, the
+same rule names the bare field (`` `radius_km` (=-0.1) must be > 0 ``).
 
 Units (docs/model.md §1): x, y in km; z in m; speeds in km/h; angles in degrees at this boundary.
 """
 
 from __future__ import annotations
 
+import contextlib
+import contextvars
 import dataclasses
 import functools
 import json
@@ -40,25 +49,53 @@ __all__ = [
 THREAT_KINDS = ("radar", "missile", "gun")
 
 
+#: Where the value being built sits in the scenario's JSON form (``"threats[1]"``), set
+#: by :meth:`Scenario.from_dict` while it builds a nested value, so that the checks below
+#: name the field by its full path. Empty for a value built directly in Python.
+_PATH: contextvars.ContextVar[str] = contextvars.ContextVar("uah_jax_scenario_path",
+                                                            default="")
+
+
+@contextlib.contextmanager
+def _at(path: str):
+    token = _PATH.set(path)
+    try:
+        yield
+    finally:
+        _PATH.reset(token)
+
+
+def _q(name: str) -> str:
+    """``name`` prefixed with the path of the value being built (unless it has it)."""
+    path = _PATH.get()
+    return name if not path or name.startswith(path) else f"{path}.{name}"
+
+
 def _check_finite(name: str, value) -> None:
     vals = value if isinstance(value, (tuple, list)) else (value,)
     for v in vals:
         if isinstance(v, bool) or not isinstance(v, (int, float)):
-            raise TypeError(f"`{name}` (={value!r}) must be a number or numbers")
+            what = "numbers" if vals is value else "a number"
+            raise TypeError(f"`{_q(name)}` (={value!r}) must be {what}")
         if not math.isfinite(v):
-            raise ValueError(f"`{name}` (={value!r}) must be finite (no NaN or inf)")
+            raise ValueError(f"`{_q(name)}` (={value!r}) must be finite (no NaN or inf)")
 
 
 def _check(cond: bool, name: str, value, rule: str) -> None:
     if not cond:
-        raise ValueError(f"`{name}` (={value!r}) {rule}")
+        raise ValueError(f"`{_q(name)}` (={value!r}) {rule}")
 
 
 def _floats(value, n: int, name: str) -> tuple[float, ...]:
+    bad = TypeError(f"`{_q(name)}` (={value!r}) must be a sequence of {n} numbers")
+    if isinstance(value, (str, bytes)):
+        raise bad
     try:
+        if any(isinstance(v, (str, bytes)) for v in value):
+            raise bad
         out = tuple(float(v) for v in value)
-    except TypeError:
-        raise TypeError(f"`{name}` (={value!r}) must be a sequence of {n} numbers") from None
+    except (TypeError, ValueError):
+        raise bad from None
     if len(out) != n:
         raise ValueError(f"`{name}` (={value!r}) must have {n} entries, got {len(out)}")
     _check_finite(name, out)
@@ -77,6 +114,9 @@ class Threat:
         speed_kmh: initial speed, km/h; ``None`` means the type's mean speed (Table 3).
         intention: 1 (towards a destination) or 2 (evading), Table 1.
         radius_km: maximum action distance R_max, km (Table 2).
+        name: a label (e.g. the GeoJSON feature's ``name`` or ``id``), carried into
+            exported files; ``""`` (the default) is left out of :meth:`Scenario.to_dict`,
+            so the JSON of a scenario without names is what it was before names existed.
     """
 
     kind: str
@@ -86,8 +126,10 @@ class Threat:
     speed_kmh: float | None = None
     intention: int = 1
     radius_km: float = 30.0
+    name: str = ""
 
     def __post_init__(self):
+        _check(isinstance(self.name, str), "name", self.name, "must be a string")
         _check(self.kind in THREAT_KINDS, "kind", self.kind, f"must be one of {THREAT_KINDS}")
         _check_finite("x", self.x)
         _check_finite("y", self.y)
@@ -136,13 +178,17 @@ class NoFlyZone:
     margin_km: float | None = None
 
     def __post_init__(self):
-        _check(isinstance(self.name, str), "zone.name", self.name, "must be a string")
-        where = f"zone {self.name!r}" if self.name else "zone"
-        _check(self.kind in THREAT_KINDS, f"{where}.kind", self.kind,
+        path = _PATH.get()  # "zones[2]" inside Scenario.from_dict
+        _check(isinstance(self.name, str), "name" if path else "zone.name", self.name,
+               "must be a string")
+        label = f" ({self.name!r})" if self.name else ""
+        where = f"{path}{label}" if path else (f"zone {self.name!r}" if self.name else "zone")
+        field = (lambda f: f) if path else (lambda f: f"{where}.{f}")
+        _check(self.kind in THREAT_KINDS, field("kind"), self.kind,
                f"must be one of {THREAT_KINDS}")
         if self.margin_km is not None:
-            _check_finite(f"{where}.margin_km", self.margin_km)
-            _check(self.margin_km > 0, f"{where}.margin_km", self.margin_km, "must be > 0")
+            _check_finite(field("margin_km"), self.margin_km)
+            _check(self.margin_km > 0, field("margin_km"), self.margin_km, "must be > 0")
         object.__setattr__(self, "polygons", check_multipolygon(self.polygons, where))
 
     @property
@@ -285,8 +331,13 @@ class TerrainSpec:
         style: generator style (``"map1"``, ``"map2"``, ``"flat"``), for ``generated``.
         seed: generator seed, for ``generated``.
         path: DEM path (``.npy``, ``.png``, ``.tif``), for ``file``; held absolute.
+            A plain (not georeferenced) file is read as stored: row 0 of the array or
+            image — the *top* row of a PNG or TIFF as a viewer shows it — is y_min (the
+            south edge), column 0 is x_min (:func:`uah_jax.terrain.load_heights`).
         z_scale, z_offset: heights = value * z_scale + z_offset (m), for ``file``.
-        flip_y: reverse the file's rows (north-up images), for ``file``.
+        flip_y: reverse the file's rows, for ``file``: a north-up image (its top row the
+            northern edge, as maps and most DEMs are stored) needs ``True``, so that +y
+            is north. Never for a GeoTIFF, whose transform says where north is.
         geo: the :class:`~uah_jax.geo.Geo` reference of the local frame (CRS, origin,
             AMSL offset), or ``None``; set by :meth:`from_geotiff`, or given for a
             generated terrain (``Geo.local(lat, lon)``) so that plans can be exported.
@@ -311,7 +362,11 @@ class TerrainSpec:
         _check(self.kind in ("generated", "file"), "terrain.kind", self.kind,
                "must be 'generated' or 'file'")
         if isinstance(self.geo, dict):
-            object.__setattr__(self, "geo", Geo(**_fields_of(Geo, self.geo, "terrain.geo")))
+            try:
+                geo = Geo(**_fields_of(Geo, self.geo, "terrain.geo"))
+            except ValueError as e:  # Geo names its fields `geo.<field>`
+                raise ValueError(str(e).replace("`geo.", "`terrain.geo.", 1)) from None
+            object.__setattr__(self, "geo", geo)
         _check(self.geo is None or isinstance(self.geo, Geo), "terrain.geo", self.geo,
                "must be a Geo or None")
         _check(self.nodata in ("nearest", "error"), "terrain.nodata", self.nodata,
@@ -336,8 +391,51 @@ class TerrainSpec:
     @classmethod
     def from_file(cls, path, z_scale: float = 1.0, z_offset: float = 0.0,
                   flip_y: bool = False) -> TerrainSpec:
-        return cls(kind="file", path=os.fspath(path), z_scale=z_scale, z_offset=z_offset,
+        """A DEM file: a GeoTIFF with its georeference, or a plain height array / image.
+
+        A ``.tif``/``.tiff`` that carries GeoTIFF georeferencing (a
+        ``ModelTransformationTag``, or ``ModelTiepointTag`` + ``ModelPixelScaleTag``)
+        gives exactly :meth:`from_geotiff` ``(path, z_scale, z_offset)``: its transform
+        turns the grid so that +x is east and +y north, and its CRS becomes the
+        scenario's :class:`~uah_jax.geo.Geo` (so plans on it can be exported). To tell,
+        the file's header and tags are read now (:func:`uah_jax.geotiff.inspect_tiff`,
+        no optional dependency; a bad TIFF is refused here with one line naming it).
+
+        Any other file (``.npy``, ``.png``, a TIFF without georeferencing, or a file
+        that does not exist yet) is a plain height map read on first use as stored: row
+        0 is y_min (south), so a north-up image needs ``flip_y=True``
+        (:func:`uah_jax.terrain.load_heights`). A ``.tif`` that turns out to be a GeoTIFF
+        by then is refused when it is read (:meth:`Scenario.heights`).
+
+        Args:
+            path: the DEM file.
+            z_scale, z_offset: height = value * z_scale + z_offset (m).
+            flip_y: reverse a plain file's rows (north-up images).
+
+        Raises:
+            ValueError: ``flip_y=True`` for a GeoTIFF (its transform orients it; the
+                message names :meth:`from_geotiff`); a ``.tif`` that is not a TIFF, is
+                truncated or cannot be decoded; the errors of :meth:`from_geotiff`.
+            ImportError: a GeoTIFF without the ``geo`` extra.
+        """
+        p = os.fspath(path)
+        if os.path.splitext(p)[1].lower() in _TIFF_SUFFIXES and os.path.exists(p):
+            from uah_jax.geotiff import inspect_tiff
+
+            if inspect_tiff(p).georeferenced:
+                if flip_y:
+                    raise ValueError(
+                        f"`flip_y` (=True) is refused for {p!r}: it is a GeoTIFF, whose "
+                        "transform says where north is (TerrainSpec.from_file reads it as "
+                        "TerrainSpec.from_geotiff does, +x east, +y north); drop flip_y")
+                return cls.from_geotiff(p, z_scale, z_offset)
+        return cls(kind="file", path=p, z_scale=z_scale, z_offset=z_offset,
                    flip_y=flip_y, style="map1", seed=0)
+
+    def replace(self, **changes) -> TerrainSpec:
+        """A copy with some fields changed (validated again), e.g. a generated terrain
+        placed on the globe: ``scenario.terrain.replace(geo=Geo.local(lat, lon))``."""
+        return dataclasses.replace(self, **changes)
 
     @classmethod
     def from_geotiff(cls, path, z_scale: float = 1.0, z_offset: float = 0.0,
@@ -376,6 +474,9 @@ class TerrainSpec:
                    style="map1", seed=0, geo=geo, georeferenced=True, nodata=nodata)
 
 
+_TIFF_SUFFIXES = (".tif", ".tiff")
+
+
 @functools.lru_cache(maxsize=16)
 def _heights(spec: TerrainSpec, shape: tuple[int, int], extent: tuple[float, float]):
     if spec.kind == "generated":
@@ -383,10 +484,35 @@ def _heights(spec: TerrainSpec, shape: tuple[int, int], extent: tuple[float, flo
     elif spec.georeferenced:
         r = _geotiff(spec)
         h = (r.heights * float(spec.z_scale) + float(spec.z_offset)).astype(np.float32)
+    elif (os.path.splitext(spec.path)[1].lower() in _TIFF_SUFFIXES
+          and os.path.exists(spec.path)):
+        h = _plain_tiff(spec)
     else:
         h = _terrain.load_heights(spec.path, spec.z_scale, spec.z_offset, spec.flip_y)
     h.setflags(write=False)
     return h
+
+
+def _plain_tiff(spec: TerrainSpec) -> np.ndarray:
+    """A TIFF read as a plain image, once checked to be a whole TIFF that is not a
+    GeoTIFF (a GeoTIFF read so would lose its georeference, and a north-up one would be
+    mirrored north-south)."""
+    from uah_jax.geotiff import _undecodable, inspect_tiff
+
+    info = inspect_tiff(spec.path)
+    if info.georeferenced:
+        raise ValueError(
+            f"`terrain.path` ({spec.path!r}) is a GeoTIFF, but the terrain is not marked "
+            "`georeferenced`: read as a plain image its rows would not be turned north "
+            "and its georeference would be lost; build the terrain with "
+            "TerrainSpec.from_geotiff (or TerrainSpec.from_file, which does so for a "
+            'GeoTIFF), or set "georeferenced": true in the scenario\'s terrain')
+    try:
+        return _terrain.load_heights(spec.path, spec.z_scale, spec.z_offset, spec.flip_y)
+    except FileNotFoundError:
+        raise
+    except OSError as e:  # Pillow: a codec it lacks, or damaged compressed data
+        raise _undecodable(spec.path, info.compression, e, "Pillow") from None
 
 
 #: Rounding slack (m) of the under-the-terrain check: the cost samples the terrain in
@@ -448,6 +574,7 @@ class Scenario:
     zones: tuple[NoFlyZone, ...] = ()
 
     def __post_init__(self):
+        _check(isinstance(self.name, str), "name", self.name, "must be a string")
         b = _floats(self.bounds, 6, "bounds")
         object.__setattr__(self, "bounds", b)
         x0, x1, y0, y1, z0, z1 = b
@@ -530,8 +657,11 @@ class Scenario:
         Raises:
             ValueError: a DEM that does not fit the scenario (the message names the
                 field), an unreadable one (:func:`uah_jax.terrain.load_heights`,
-                :func:`uah_jax.geo.read_geotiff`), or ``start``/``target`` under the
-                terrain (the message gives its altitude and the ground's).
+                :func:`uah_jax.geo.read_geotiff`; a bad TIFF in one line,
+                :func:`uah_jax.geotiff.inspect_tiff`), a GeoTIFF whose terrain is not
+                marked ``georeferenced`` (read as a plain image it would lose its
+                georeference), or ``start``/``target`` under the terrain (the message
+                gives its altitude and the ground's).
                 FileNotFoundError: a missing DEM.
         """
         spec, shape = self.terrain, self.grid_shape
@@ -576,8 +706,16 @@ class Scenario:
 
     # -- JSON ----------------------------------------------------------------------------
     def to_dict(self) -> dict[str, Any]:
-        """The scenario as plain JSON values (what :meth:`to_json` writes)."""
-        return to_jsonable(self)
+        """The scenario as plain JSON values (what :meth:`to_json` writes).
+
+        A threat's empty ``name`` is left out, so a scenario without names writes the
+        JSON (and hashes) it wrote before :attr:`Threat.name` existed.
+        """
+        d = to_jsonable(self)
+        for t in d["threats"]:
+            if t.get("name") == "":
+                del t["name"]
+        return d
 
     def to_json(self, path) -> None:
         """Writes the scenario as JSON (floats written with ``repr``: exact round trip),
@@ -589,26 +727,37 @@ class Scenario:
         """Builds from a dict as written by :meth:`to_dict`; unknown keys are errors.
 
         A relative DEM path is resolved against ``base_dir`` (the JSON file's folder).
+        Every error names the field by its path (`` `threats[1].radius_km` ``,
+        `` `motion.gun.c1` ``, ``scenario: missing required field(s) `bounds` ``).
+
+        Raises:
+            ValueError: a missing, unknown or invalid field (named). A value of the wrong
+                type, a ``TypeError`` when built in Python, is a ``ValueError`` here: in
+                a JSON file it is a bad value like any other.
         """
-        data = dict(data)
-        terrain = dict(data.get("terrain", {}))
-        if terrain.get("path") and base_dir and not os.path.isabs(terrain["path"]):
-            terrain["path"] = os.path.join(base_dir, terrain["path"])
+        try:
+            return cls._from_dict(data, base_dir)
+        except TypeError as e:
+            raise ValueError(str(e)) from None
+
+    @classmethod
+    def _from_dict(cls, data: dict, base_dir: str | None) -> Scenario:
         kw = _fields_of(cls, data, "scenario")
-        kw["terrain"] = TerrainSpec(**_fields_of(TerrainSpec, terrain, "terrain"))
-        kw["threats"] = tuple(Threat(**_fields_of(Threat, t, f"threats[{i}]"))
-                              for i, t in enumerate(data.get("threats", [])))
-        kw["uah"] = UAHParams(**_fields_of(UAHParams, data.get("uah", {}), "uah"))
-        kw["cost"] = CostParams(**_fields_of(CostParams, data.get("cost", {}), "cost"))
-        motion = data.get("motion", {})
-        _fields_of(MotionTable, motion, "motion")
-        kw["motion"] = MotionTable(**{k: MotionParams(**_fields_of(MotionParams, v, f"motion.{k}"))
+        with _at("terrain"):
+            terrain = _fields_of(TerrainSpec, data.get("terrain", {}), "terrain")
+            path = terrain.get("path")
+            if isinstance(path, str) and path and base_dir and not os.path.isabs(path):
+                terrain["path"] = os.path.join(base_dir, path)
+            kw["terrain"] = TerrainSpec(**terrain)
+        kw["threats"] = tuple(_build(Threat, t, f"threats[{i}]")
+                              for i, t in enumerate(_list(data, "threats")))
+        kw["uah"] = _build(UAHParams, data.get("uah", {}), "uah")
+        kw["cost"] = _build(CostParams, data.get("cost", {}), "cost")
+        motion = _fields_of(MotionTable, data.get("motion", {}), "motion")
+        kw["motion"] = MotionTable(**{k: _build(MotionParams, v, f"motion.{k}")
                                       for k, v in motion.items()})
-        kw["zones"] = tuple(NoFlyZone(**_fields_of(NoFlyZone, z, f"zones[{i}]"))
-                            for i, z in enumerate(data.get("zones", [])))
-        for k in ("bounds", "start", "target"):
-            if k in kw:
-                kw[k] = tuple(kw[k])
+        kw["zones"] = tuple(_build(NoFlyZone, z, f"zones[{i}]")
+                            for i, z in enumerate(_list(data, "zones")))
         return cls(**kw)
 
     @classmethod
@@ -628,14 +777,38 @@ _NESTED = ("terrain", "threats", "uah", "cost", "motion", "zones")
 
 
 def _fields_of(cls, data, where: str) -> dict:
+    """``data``'s fields for ``cls``, checked: a JSON object, no unknown key, every
+    required field there (messages name ``where``, the path in the JSON form)."""
     if not isinstance(data, dict):
         raise ValueError(f"`{where}` (={data!r}) must be a JSON object")
-    names = {f.name for f in dataclasses.fields(cls)}
+    fields = dataclasses.fields(cls)
+    names = {f.name for f in fields}
     unknown = sorted(set(data) - names)
     if unknown:
         raise ValueError(f"`{where}` has unknown field(s) {unknown}; known: {sorted(names)}")
+    missing = [f.name for f in fields if f.name not in data
+               and f.default is dataclasses.MISSING
+               and f.default_factory is dataclasses.MISSING]
+    if missing:
+        label = where if where == "scenario" else f"`{where}`"
+        raise ValueError(f"{label}: missing required field(s) "
+                         f"{', '.join(f'`{m}`' for m in missing)}")
     if cls is Scenario:
         return {k: v for k, v in data.items() if k not in _NESTED}
     return dict(data)
+
+
+def _build(cls, data, where: str):
+    """``cls`` built from the JSON object ``data``, its errors naming ``where``."""
+    kw = _fields_of(cls, data, where)
+    with _at(where):
+        return cls(**kw)
+
+
+def _list(data: dict, key: str) -> list:
+    value = data.get(key, [])
+    if not isinstance(value, (list, tuple)):
+        raise ValueError(f"`{key}` (={value!r}) must be a list of JSON objects")
+    return list(value)
 
 

@@ -266,7 +266,9 @@ def load_heights(path: str | os.PathLike, z_scale: float = 1.0, z_offset: float 
 
     Raises:
         ValueError: unknown extension, a file that is not 2-D after dropping colour
-            channels, or NaN/inf heights. FileNotFoundError if the file is missing.
+            channels, NaN/inf heights, or a damaged TIFF (not a TIFF, truncated:
+            :func:`uah_jax.geotiff.inspect_tiff`). FileNotFoundError if the file is
+            missing.
     """
     path = os.fspath(path)
     ext = os.path.splitext(path)[1].lower()
@@ -279,6 +281,10 @@ def load_heights(path: str | os.PathLike, z_scale: float = 1.0, z_offset: float 
     else:
         from PIL import Image  # Pillow ships with matplotlib
 
+        if ext in (".tif", ".tiff"):
+            from uah_jax.geotiff import inspect_tiff
+
+            inspect_tiff(path)  # not a TIFF, truncated: one line naming the file
         with Image.open(path) as img:
             if img.mode in ("RGB", "RGBA", "LA", "P"):
                 img = img.convert("L")
