@@ -230,4 +230,9 @@ def test_plan_path_clears_the_zone_on_the_real_dem(dem_zone, tmp_path):
     assert bool(r.assessment.success)
     uah_jax.export(r, tmp_path / "m.waypoints", scenario=s)  # a PlanResult exports as is
     lines = (tmp_path / "m.waypoints").read_text().splitlines()
-    assert len(lines) == len(np.asarray(r.waypoints)) + 2
+    assert lines[0] == "QGC WPL 110"
+    # Home (item 0), the takeoff at S (22), then a NAV_WAYPOINT (16) for each further point
+    # among the speed and end items.
+    commands = [int(line.split("\t")[3]) for line in lines[1:]]
+    assert commands[1] == 22
+    assert commands[2:].count(16) == len(np.asarray(r.waypoints)) - 1

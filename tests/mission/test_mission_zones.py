@@ -221,21 +221,40 @@ def test_pictures_draw_the_zone_outlines(straight):
 
 
 def _fence_box(plan: dict):
+    """The fence is the box grown by its 1 km margin: one exclusion polygon (the box has
+    no hole) holding every point 1 km from the box, with the area of the box buffered by
+    1 km (7 x 16 + 2 (7 + 16) + pi km², by hand) or a hair more."""
+    from matplotlib.path import Path
+
     (poly,) = plan["geoFence"]["polygons"]
-    lat, lon = GEO.to_latlon(np.asarray(BOX)[:-1, 0], np.asarray(BOX)[:-1, 1])
-    got = np.asarray(poly["polygon"])
-    assert poly["inclusion"] is False and got.shape == (4, 2)
-    # the same vertices (orientation may differ)
-    for la, lo in zip(lat, lon):
-        assert np.min(np.hypot(got[:, 0] - la, got[:, 1] - lo)) < 1e-7
+    assert poly["inclusion"] is False
+    got = np.asarray(poly["polygon"], np.float64)  # [lat, lon]
+    x, y = GEO.from_latlon(got[:, 0], got[:, 1])
+    ring = np.stack([x, y], -1)
+    area = 0.5 * abs(np.sum(x * np.roll(y, -1) - np.roll(x, -1) * y))
+    r = 1.0
+    exact = 7 * 16 + 2 * (7 + 16) * r + np.pi * r * r
+    assert exact <= area <= exact * 1.002
+    a = np.linspace(0, 2 * np.pi, 73)
+    ring_pts = 0.999 * r * np.stack([np.cos(a), np.sin(a)], -1)
+    at_margin = (np.asarray(BOX)[:-1, None, :] + ring_pts[None]).reshape(-1, 2)
+    assert Path(ring).contains_points(at_margin).all()
+    # a moving threat gets no fence circle (a fence cannot follow it)
+    assert plan["geoFence"]["circles"] == []
 
 
 def test_export_of_a_mission_with_zones(clear_mission, tmp_path):
-    uah_jax.export(clear_mission, tmp_path / "m.plan")
+    # The route clears the box, but the fast gun drove onto it (minutes inside its
+    # R_max in the true world): the export is refused unless forced, and writes nothing.
+    assert clear_mission.exposure["time_per_threat_h"][0] > 0
+    with pytest.raises(uah_jax.geo.ExportRefused, match="gun"):
+        uah_jax.export(clear_mission, tmp_path / "m.plan")
+    assert not (tmp_path / "m.plan").exists()
+    force = dict(force="the test reads the fences")
+    uah_jax.export(clear_mission, tmp_path / "m.plan", **force)
     plan = json.loads((tmp_path / "m.plan").read_text())
     _fence_box(plan)
-    assert len(plan["geoFence"]["circles"]) == 1
-    uah_jax.export(clear_mission, tmp_path / "m.geojson")
+    uah_jax.export(clear_mission, tmp_path / "m.geojson", **force)
     fc = json.loads((tmp_path / "m.geojson").read_text())
     roles = [f["properties"]["role"] for f in fc["features"]]
     assert roles.count("no-fly zone") == 1
