@@ -116,8 +116,8 @@ def test_console_script_entry_point():
     (ep,) = [e for e in entry_points(group="console_scripts") if e.name == "uah-jax"]
     assert ep.value == "uah_jax.cli:main" and ep.load() is cli.main
     assert [c.__name__ for c in cli.COMMANDS] == [
-        "uah_jax.cli.show", "uah_jax.cli.forecast", "uah_jax.cli.plan", "uah_jax.cli.bench",
-        "uah_jax.cli.export"]
+        "uah_jax.cli.scenario", "uah_jax.cli.show", "uah_jax.cli.forecast", "uah_jax.cli.plan",
+        "uah_jax.cli.bench", "uah_jax.cli.export"]
 
 
 def test_show_map1_prints_the_library_cost_and_writes_png(tmp_path, capsys):

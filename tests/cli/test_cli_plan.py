@@ -57,7 +57,7 @@ def test_plan_writes_record_and_pictures(tmp_path):
     ("algo", "unknown algorithm 'nope'"),
     ("strategy", "unknown strategy 'sideways'"),
     ("out", "is an existing file"),
-    ("export-format", "use a .plan, .waypoints, .geojson or .kml file"),
+    ("export-format", "cannot tell the export format"),
     ("export-geo", "--export needs a georeferenced scenario"),
 ])
 def test_plan_bad_input_one_line_exit_2(tmp_path, case, match):
@@ -68,7 +68,7 @@ def test_plan_bad_input_one_line_exit_2(tmp_path, case, match):
     args = {"missing": [str(tmp_path / "nope.json")], "invalid": [str(bad)],
             "algo": [sc, "--algo", "nope"], "strategy": [sc, "--strategy", "sideways"],
             "out": [sc, "--out", str(tmp_path / "file")],
-            "export-format": [sc, "--export", str(tmp_path / "m.txt")],
+            "export-format": [sc, "--export", str(tmp_path / "m.gpx")],
             "export-geo": [sc, "--export", str(tmp_path / "m.plan")]}[case]
     if case != "out":
         args += ["--out", str(tmp_path / "o")]
@@ -155,6 +155,10 @@ def test_plan_export_writes_a_qgroundcontrol_plan(tmp_path):
     data = json.loads(plan.read_text())
     assert data["fileType"] == "Plan"
     items = data["mission"]["items"]
-    assert items[0]["command"] == 22 and all(i["command"] == 16 for i in items[1:])
+    # takeoff, the speed item at the UAH's speed, the waypoints, and the default end:
+    # land at T (MAV_CMD_NAV_TAKEOFF 22, DO_CHANGE_SPEED 178, NAV_WAYPOINT 16, NAV_LAND 21)
+    cmds = [i["command"] for i in items]
+    assert cmds[:2] == [22, 178] and cmds[-1] == 21 and set(cmds[2:-1]) == {16}
+    assert items[1]["params"][1] == pytest.approx(sc.uah.speed_kmh / 3.6)
     lat, lon = items[-1]["params"][4:6]
     assert abs(lat - 47.0) < 0.5 and abs(lon - 8.0) < 0.5  # near the map's centre

@@ -1,6 +1,7 @@
 """Pieces every ``uah-jax`` command shares: loading a scenario, checking the output
-folder, the ``--forecast KEY=VALUE`` options, collecting warnings, writing pictures, the
-cost table, and :class:`CliError` for user errors.
+folder, the ``--forecast KEY=VALUE`` options, the mission-file options of ``plan
+--export`` and ``export`` (checked before any work), ``LAT,LON`` values, collecting
+warnings, writing pictures, the cost table, and :class:`CliError` for user errors.
 
 A command raises :class:`CliError` for anything the user can fix (a missing or invalid
 scenario file, a bad option value, an output folder that cannot be written);
@@ -16,8 +17,11 @@ each at the end, ``warning: <message> (<count> times)``, instead of one raw
 from __future__ import annotations
 
 import contextlib
+import datetime
 import json
+import math
 import os
+import re
 import sys
 import tempfile
 import warnings
@@ -28,7 +32,8 @@ from uah_jax.threats.forecast.config import split_options
 
 __all__ = ["CliError", "command_parser", "add_out_option", "load_scenario", "check_out_dir",
            "write_png", "format_terms", "one_line", "add_forecast_option",
-           "forecast_options", "collect_warnings"]
+           "forecast_options", "collect_warnings", "add_export_options", "export_options",
+           "check_export_destination", "written", "parse_latlon"]
 
 
 class CliError(Exception):
@@ -260,3 +265,162 @@ def collect_warnings(stream=None):
                 what = msg if category == "UserWarning" else f"{category}: {msg}"
                 out.write(f"warning: {what}" + (f" ({n} times)\n" if n > 1 else "\n"))
             out.flush()
+
+
+# ---------------------------------------------------------------------------------------
+# Mission files: the options of `plan --export` and `export`
+# ---------------------------------------------------------------------------------------
+
+def add_export_options(parser) -> None:
+    """Adds the mission-file options (read by :func:`export_options`): ``--firmware``,
+    ``--above-terrain``, ``--end``, ``--force [REASON]``, ``--start-time``, ``--geoid-m``.
+    """
+    from uah_jax.geo import ENDS
+
+    parser.add_argument("--firmware", choices=("px4", "ardupilot", "generic"), default="px4",
+                        help=".plan firmware type (default: px4)")
+    parser.add_argument("--above-terrain", action="store_true", dest="above_terrain",
+                        help=".plan items in QGroundControl's calculated-above-terrain mode "
+                        "(default: absolute altitudes AMSL)")
+    parser.add_argument("--end", choices=ENDS, default="land",
+                        help="what the vehicle does at T, the mission's last item: land "
+                        "there, return to launch, or loiter (default: land)")
+    parser.add_argument("--force", nargs="?", const=True, default=False, metavar="REASON",
+                        help="write the file even when the route fails its checks (under "
+                        "the terrain, outside the DEM, through a zone, not a success by "
+                        "assess); the failed checks and REASON, if given, are recorded in "
+                        "the file's metadata. Put it last or give a REASON "
+                        "(--force 'cleared with ATC'), so it does not take the next word")
+    parser.add_argument("--start-time", default=None, dest="start_time", metavar="ISO",
+                        help="take-off time for the KML TimeSpans and the GeoJSON times, "
+                        "ISO 8601 with its time zone (2025-06-01T08:00:00Z; default: now, "
+                        "UTC, recorded in the file)")
+    parser.add_argument("--geoid-m", type=float, default=None, dest="geoid_m", metavar="M",
+                        help="geoid undulation N at the site, m (EGM96/EGM2008 above the "
+                        "WGS84 ellipsoid): GeoJSON positions then carry the ellipsoidal "
+                        "height AMSL + N as their third value, as RFC 7946 reads it "
+                        "(default: 2-D positions, AMSL heights in their properties)")
+
+
+def _start_time(text: str | None):
+    if text is None:
+        return None
+    iso = text.strip()
+    if iso[-1:] in ("Z", "z"):  # UTC; Python 3.10's fromisoformat does not read "Z"
+        iso = iso[:-1] + "+00:00"
+    try:
+        t = datetime.datetime.fromisoformat(iso)
+    except ValueError:
+        raise CliError(f"--start-time {text!r} is not an ISO 8601 date and time, e.g. "
+                       "2025-06-01T08:00:00Z") from None
+    if t.tzinfo is None or t.utcoffset() is None:
+        raise CliError(f"--start-time {text!r} has no time zone: add one, e.g. "
+                       f"{text.strip()}Z (UTC) or {text.strip()}+08:00")
+    return t
+
+
+def export_options(args) -> dict:
+    """The keyword arguments of :func:`uah_jax.geo.export` from :func:`add_export_options`'
+    flags, each checked (a bad value is refused before any work).
+
+    Returns:
+        ``firmware``, ``above_terrain``, ``end``, ``force`` (``False``, ``True`` or the
+        reason), ``start_time`` (a timezone-aware ``datetime`` or ``None``) and
+        ``geoid_undulation_m``.
+
+    Raises:
+        CliError: a ``--start-time`` that is not ISO 8601 with a time zone, a
+            ``--geoid-m`` that is not finite or not in [-150, 150] m (the geoid lies within
+            about -107 / +86 m of the ellipsoid).
+    """
+    geoid = args.geoid_m
+    if geoid is not None and not (math.isfinite(geoid) and abs(geoid) <= 150.0):
+        raise CliError(f"--geoid-m must be a finite undulation in [-150, 150] m (the geoid "
+                       f"lies within about -107 / +86 m of the ellipsoid), got {geoid:g}")
+    force = args.force
+    if isinstance(force, str) and not force.strip():
+        force = True  # `--force ""`: forced, without a reason
+    return dict(firmware=args.firmware, above_terrain=args.above_terrain, end=args.end,
+                force=force, start_time=_start_time(args.start_time),
+                geoid_undulation_m=geoid)
+
+
+def check_export_destination(path: str, format: str | None = None,
+                             flag: str = "--out", format_flag: str | None = "--format") -> str:
+    """The format of the mission file ``path``, after checking it can be written there.
+
+    Runs :func:`uah_jax.geo.check_destination` (a known suffix or ``format``, an existing
+    writable folder; nothing else), so a bad destination fails before any reading,
+    forecasting or flying.
+
+    Args:
+        path: the mission file.
+        format: a name of :data:`uah_jax.geo.FORMATS`, or ``None`` for the suffix's.
+        flag: the option that gave ``path``, named in the message.
+        format_flag: the command's option that picks a format, or ``None`` when it has
+            none (the message then offers only the suffixes).
+
+    Returns:
+        The format name.
+
+    Raises:
+        CliError: a folder (not a file), an unknown suffix, a missing or unwritable folder.
+    """
+    from uah_jax.geo import check_destination
+
+    if os.path.isdir(path):
+        raise CliError(f"{flag} {path!r} is an existing folder: give a file name, e.g. "
+                       f"{os.path.join(path, 'mission.plan')!r}")
+    try:
+        return check_destination(path, format)
+    except OSError as e:
+        msg = one_line(e.strerror or e)
+        raise CliError(msg if repr(path) in msg else f"{flag} {path!r}: {msg}") from None
+    except ValueError as e:  # the library's wording names its keyword; the CLI's is a flag
+        msg = one_line(e)
+        if format_flag is None:  # a command without --format: only the suffix can say
+            msg = re.sub(r" or pass `format=` \(.*?\)", "", msg)
+        msg = msg.replace("pass `format=`", f"give {format_flag}")
+        raise CliError(msg if repr(path) in msg else f"{flag} {path!r}: {msg}") from None
+
+
+def written(path: str, format: str) -> str:
+    """``path`` as a ``wrote ...`` line names it, with the metadata file a ``.waypoints``
+    export writes beside it (``PATH.json``: QGC WPL 110 text has no room for it)."""
+    side = path + ".json"
+    return f"{path} and {side}" if format == "waypoints" and os.path.isfile(side) else path
+
+
+def parse_latlon(text: str, flag: str) -> tuple[float, ...]:
+    """``"LAT,LON"`` or ``"LAT,LON,AGL"`` as floats, read strictly.
+
+    Exactly two or three comma-separated finite numbers (spaces around them allowed);
+    ranges are the library's to check (:func:`uah_jax.geo.geo_scenario` says when a
+    latitude out of range looks swapped with the longitude).
+
+    Args:
+        text: the option's value.
+        flag: the option, named in the message.
+
+    Returns:
+        ``(lat, lon)`` or ``(lat, lon, agl_m)``.
+
+    Raises:
+        CliError: anything else (``"10.5"``, ``"10.5;105"``, ``"nan,1"``, ``"1,2,3,4"``).
+
+    Examples:
+        >>> parse_latlon("-10.49, 105.61", "--start")
+        (-10.49, 105.61)
+    """
+    parts = [p.strip() for p in text.split(",")]
+    form = (f"{flag} {text!r}: give LAT,LON or LAT,LON,AGL (WGS84 degrees, then metres "
+            "above the ground), e.g. -10.49,105.61,50")
+    if len(parts) not in (2, 3) or not all(parts):
+        raise CliError(form)
+    try:
+        values = tuple(float(p) for p in parts)
+    except ValueError:
+        raise CliError(form) from None
+    if not all(math.isfinite(v) for v in values):
+        raise CliError(f"{flag} {text!r}: LAT, LON and AGL must be finite numbers")
+    return values

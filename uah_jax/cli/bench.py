@@ -16,7 +16,14 @@ set by the user is left alone.
 
 from __future__ import annotations
 
-from uah_jax.cli._common import CliError, add_out_option, check_out_dir, command_parser
+from uah_jax.cli._common import (
+    CliError,
+    add_out_option,
+    check_out_dir,
+    command_parser,
+    load_scenario,
+    one_line,
+)
 
 __all__ = ["add_parser", "run"]
 
@@ -73,6 +80,7 @@ def run(args) -> int:
         if p.endswith(".json"):
             if not os.path.isfile(p):
                 raise CliError(f"problem file {p!r} not found")
+            load_scenario(p)  # every file read and checked before any cell runs
         elif p not in study.DEFAULT_PROBLEMS:
             raise CliError(f"unknown problem {p!r}: use any of {list(study.DEFAULT_PROBLEMS)} "
                            "or a scenario .json file")
@@ -94,8 +102,8 @@ def run(args) -> int:
         result = study.run(args.problems, args.algos, seeds=args.seeds, evals=args.evals,
                            out=args.out, seed=args.seed, n_waypoints=args.n, dim=args.dim,
                            devices=devices, pictures=not args.no_pictures)
-    except (OSError, ValueError) as e:  # a scenario .json that does not load, say
-        raise CliError(str(e)) from None
+    except (OSError, ValueError, TypeError) as e:  # a scenario .json that does not load
+        raise CliError(one_line(e)) from None
     print((result.out / "summary.md").read_text())
     for f in result.files:
         print(f"wrote {f}")

@@ -1,29 +1,46 @@
-"""``uah-jax export SCENARIO --out FILE [--waypoints W | --mission DIR] [--format F]``: a
-path as a mission file for ground-control software or GIS.
+"""``uah-jax export [SCENARIO] --out FILE [--waypoints W | --mission DIR] [--which R]
+[--format F] [--n N] [--firmware FW] [--above-terrain] [--end land|rtl|loiter]
+[--start-time ISO] [--geoid-m M] [--force [REASON]]``: a path as a mission file for
+ground-control software or GIS.
 
 Writes the path with the scenario's threats and no-fly zones as a QGroundControl
-``.plan``, an ArduPilot / Mission Planner ``.waypoints`` (QGC WPL 110), a GeoJSON or a
-KML file (:func:`uah_jax.export`; the format follows the suffix of ``--out`` unless
-``--format`` is given). The path is ``--waypoints`` (a ``.npy`` array ``[m, 3]`` or a
-``.json`` list of ``[x km, y km, z m]``, or a JSON object with a ``"waypoints"`` list),
-or a mission record folder ``--mission DIR`` (written by ``uah-jax plan``; the route it flew,
-or its sampled track or one plan with ``--which``, and its own scenario when SCENARIO is
-left out), or else the
-straight S→T line with ``N`` waypoints. The scenario needs a geographic
-reference (a GeoTIFF terrain, or ``terrain.geo``); altitudes are written above mean sea
-level (``docs/model.md``, "Real-world data"). Needs the ``geo`` extra.
+``.plan`` (``.mission`` is the same JSON plan, the suffix QGroundControl also opens), an
+ArduPilot / Mission Planner ``.waypoints`` (QGC WPL 110), a GeoJSON or a KML file
+(:func:`uah_jax.export`; the format follows the suffix of ``--out`` unless ``--format``
+is given). The path is ``--waypoints`` (a ``.npy`` array ``[m, 3]`` or a ``.json`` list
+of ``[x km, y km, z m]``, or a JSON object with a ``"waypoints"`` list), or a mission
+record folder ``--mission DIR`` (written by ``uah-jax plan``; the route it flew, or its
+sampled track or one plan with ``--which``, and its own scenario when SCENARIO is left
+out), or else the straight S→T line with ``N`` waypoints. The scenario needs a
+geographic reference (a GeoTIFF terrain, or ``terrain.geo``); altitudes are written
+above mean sea level (``docs/model.md``, "Real-world data"). Needs the ``geo`` extra.
+
+The destination is checked first (suffix, folder; :func:`uah_jax.geo.check_destination`),
+then the route against the scenario (:func:`uah_jax.geo.check_route`: under the terrain,
+outside the DEM, through a zone, not a success by :func:`uah_jax.assess`): a failing
+route is refused in one line and nothing is written, unless ``--force`` (the failed
+checks and the reason are then recorded in the file). The mission ends as ``--end``
+says (land at T by default) and flies at the plan's speed.
 """
 
 from __future__ import annotations
 
 import json
-import os
 
 import numpy as np
 
-from uah_jax.cli._common import CliError, command_parser, load_scenario, one_line
+from uah_jax.cli._common import (
+    CliError,
+    add_export_options,
+    check_export_destination,
+    command_parser,
+    export_options,
+    load_scenario,
+    one_line,
+    written,
+)
 from uah_jax.cost.problem import decode, make_problem, straight_line
-from uah_jax.geo import FORMATS, export
+from uah_jax.geo import FORMATS, ExportRefused, export
 from uah_jax.scenario import Scenario
 
 __all__ = ["add_parser", "run"]
@@ -33,13 +50,13 @@ def add_parser(subparsers):
     """Adds ``export`` to ``subparsers`` (:func:`~uah_jax.cli._common.command_parser`)."""
     p = command_parser(
         subparsers, "export", __doc__, scenario=False,
-        help="write a path as a .plan, .waypoints, .geojson or .kml mission file")
+        help="write a path as a .plan/.mission, .waypoints, .geojson or .kml mission file")
     p.add_argument("scenario", nargs="?", default=None,
                    help="a scenario .json file with a geographic reference (optional with "
                    "--mission)")
     p.add_argument("--out", required=True,
-                   help="output file; its suffix picks the format (.plan, .waypoints, "
-                   ".geojson, .kml)")
+                   help="output file; its suffix picks the format: "
+                   + ", ".join(f"{'/'.join(v)} ({k})" for k, v in FORMATS.items()))
     p.add_argument("--waypoints", default=None,
                    help="the path: .npy [m, 3] or .json (x km, y km, z m); default: the "
                    "straight S->T line")
@@ -52,10 +69,7 @@ def add_parser(subparsers):
                    help="override the format implied by the suffix of --out")
     p.add_argument("--n", type=int, default=20,
                    help="waypoints of the straight line without --waypoints (default: 20)")
-    p.add_argument("--firmware", choices=("px4", "ardupilot", "generic"), default="px4",
-                   help=".plan firmware type (default: px4)")
-    p.add_argument("--above-terrain", action="store_true",
-                   help=".plan items in QGroundControl's calculated-above-terrain mode")
+    add_export_options(p)
     return p
 
 
@@ -93,20 +107,26 @@ def _read_mission(folder: str):
 
 def run(args) -> int:
     """Runs ``export`` for parsed ``args`` (``scenario``, ``out``, ``waypoints``,
-    ``mission``, ``which``, ``format``, ``n``, ``firmware``, ``above_terrain``).
+    ``mission``, ``which``, ``format``, ``n`` and :func:`~uah_jax.cli._common.add_export_options`'
+    flags).
+
+    The destination and the flags are checked before anything is read.
 
     Returns:
         0 on success.
 
     Raises:
-        CliError: a bad scenario, ``--n``, waypoints file, mission record, ``--which``
-            or output file, a scenario
-            without a geographic reference, or a missing ``geo`` extra.
+        CliError: a bad scenario, ``--n``, waypoints file, mission record, ``--which``,
+            flag or destination; a scenario without a geographic reference; a route
+            refused by its checks (:class:`uah_jax.geo.ExportRefused`: its one line, no
+            file written); or a missing ``geo`` extra.
     """
     if args.n < 1:
         raise CliError(f"--n must be >= 1 (got {args.n})")
     if args.mission is not None and args.waypoints is not None:
         raise CliError("give --waypoints or --mission, not both")
+    options = export_options(args)
+    fmt = check_export_destination(args.out, args.format, "--out")
     mission = _read_mission(args.mission) if args.mission is not None else None
     if args.scenario is not None:
         scenario = load_scenario(args.scenario)
@@ -130,18 +150,18 @@ def run(args) -> int:
         problem = make_problem(scenario, n_waypoints=args.n)
         waypoints = np.asarray(decode(problem, straight_line(problem)))
         what = f"the straight S->T line ({args.n} waypoints)"
-    folder = os.path.dirname(os.path.abspath(args.out))
-    if not os.path.isdir(folder):
-        raise CliError(f"cannot write {args.out!r}: folder {folder!r} does not exist")
     try:
-        export(waypoints, args.out, args.format, scenario=scenario, which=which,
-               firmware=args.firmware, above_terrain=args.above_terrain)
+        export(waypoints, args.out, args.format, scenario=scenario, which=which, **options)
+    except ExportRefused as e:  # the route fails a check: its own line says which, and --force
+        raise CliError(one_line(e)) from None
     except ImportError as e:
         raise CliError(one_line(e)) from None
     except (ValueError, TypeError) as e:
         raise CliError(f"cannot export {what}: {one_line(e)}") from None
     except OSError as e:
-        raise CliError(f"cannot write {args.out!r}: {e.strerror or e}") from None
-    print(f"wrote {args.out} ({what}, {len(scenario.threats)} threat(s), "
-          f"{len(scenario.zones)} no-fly zone(s))")
+        msg = one_line(e.strerror or e)
+        raise CliError(msg if repr(args.out) in msg else f"cannot write {args.out!r}: {msg}") \
+            from None
+    print(f"wrote {written(args.out, fmt)} ({what}, {len(scenario.threats)} threat(s), "
+          f"{len(scenario.zones)} no-fly zone(s), ending: {args.end})")
     return 0

@@ -1,6 +1,7 @@
 """``uah-jax plan SCENARIO [--algo NAME] [--strategy S] [--seed N] [--worlds N] [--out DIR]
-[--forecast KEY=VALUE ...]``: fly one mission with the predict–plan–warn–replan loop and
-write its record and pictures.
+[--forecast KEY=VALUE ...] [--export FILE [--firmware FW] [--above-terrain]
+[--end land|rtl|loiter] [--start-time ISO] [--geoid-m M] [--force [REASON]]]``: fly one
+mission with the predict–plan–warn–replan loop and write its record and pictures.
 
 Flies the scenario once (:func:`uah_jax.fly`, the paper's Fig. 2; ``docs/model.md``,
 replanning driver) with a progress line on stderr (step, simulated time, replans so far),
@@ -20,6 +21,15 @@ defaults (:func:`uah_jax.mission.default_forecast_options`), ``particles`` from
 ``--particles``, then each ``--forecast KEY=VALUE`` (any option of
 :func:`uah_jax.forecast` but the horizon, which the driver sets; so
 ``--forecast particles=N`` wins over ``--particles``).
+
+``--export FILE`` also writes the route flown as a mission file (:func:`uah_jax.export`;
+the options of ``uah-jax export``). Its destination is checked before anything else
+(suffix, folder: :func:`uah_jax.geo.check_destination`), so a bad one costs no flight.
+The route is checked after the flight (:func:`uah_jax.geo.check_route`); a refused route
+(or a file that cannot be written) loses nothing: the record, tables and pictures are
+written first, then the command exits with status 2 and the refusal's line
+(``uah-jax export --mission DIR --out FILE --force`` writes it anyway). An interrupted
+flight is not exported.
 """
 
 from __future__ import annotations
@@ -37,14 +47,19 @@ from uah_jax import optim
 from uah_jax._io import atomic_write
 from uah_jax.cli._common import (
     CliError,
+    add_export_options,
     add_forecast_option,
     add_out_option,
+    check_export_destination,
     check_out_dir,
     command_parser,
+    export_options,
     forecast_options,
     load_scenario,
+    one_line,
+    written,
 )
-from uah_jax.geo import export
+from uah_jax.geo import FORMATS, ExportRefused, export
 from uah_jax.mission import (
     STRATEGIES,
     compare_strategies,
@@ -74,9 +89,10 @@ def add_parser(subparsers):
                    "(default: 1, the mission's own world)")
     add_out_option(p, "uah_out")
     p.add_argument("--export", default=None, metavar="FILE",
-                   help="also write the flown route as a mission file: .plan "
-                   "(QGroundControl), .waypoints (ArduPilot), .geojson or .kml (needs a "
-                   "georeferenced scenario or the 'geo' extra for lat/lon)")
+                   help="also write the route flown as a mission file, by its suffix: "
+                   + ", ".join(f"{'/'.join(v)} ({k})" for k, v in FORMATS.items())
+                   + " (needs a georeferenced scenario and the 'geo' extra); checked before "
+                   "the flight, and the route after it (see --force)")
     p.add_argument("--n-waypoints", type=int, default=16, dest="n_waypoints",
                    help="waypoints n of every plan (default: 16)")
     p.add_argument("--particles", type=int, default=256,
@@ -86,6 +102,7 @@ def add_parser(subparsers):
     p.add_argument("--max-iter", type=int, default=100, dest="max_iter",
                    help="optimiser iterations per plan (default: 100)")
     add_forecast_option(p)
+    add_export_options(p)
     return p
 
 
@@ -117,19 +134,19 @@ def run(args) -> int:
             raise CliError(f"{flag} must be >= {lo} (got {v})")
     fopts = forecast_options(args.forecast,
                              {**default_forecast_options(), "particles": args.particles})
+    xopts = export_options(args)
+    fmt = None
+    if args.export:  # before any reading or flying: a bad destination costs nothing
+        fmt = check_export_destination(args.export, None, "--export", None)
     scenario = load_scenario(args.scenario)
     if not scenario.threats:
         raise CliError(f"scenario {scenario.name!r} has no threats to fly against")
-    out = check_out_dir(args.out)
     if args.export:
-        suffix = os.path.splitext(args.export)[1].lower()
-        if suffix not in (".plan", ".waypoints", ".mission", ".geojson", ".kml"):
-            raise CliError(f"--export {args.export!r}: use a .plan, .waypoints, .geojson or "
-                           ".kml file")
         if scenario.geo is None:
             raise CliError(f"--export needs a georeferenced scenario (a GeoTIFF terrain, or "
                            f"TerrainSpec(geo=uah_jax.Geo.local(lat, lon))); {scenario.name!r} "
                            "has none")
+    out = check_out_dir(args.out)
     planner = recommended_planner() if args.algo == "recommended" else optim_planner(
         args.algo, colony_size=args.colony, max_iter=args.max_iter)
     fly_options = dict(n_waypoints=args.n_waypoints, forecast_options=fopts)
@@ -173,13 +190,14 @@ def run(args) -> int:
             mission.save(out)
     finally:
         signal.signal(signal.SIGINT, previous)
-    if args.export:
-        try:
-            written = export(mission, args.export, scenario=scenario)
-        except (ImportError, ValueError, OSError) as e:
-            raise CliError(f"cannot export to {args.export!r}: {e}") from None
-        print(f"wrote {written or args.export}")
     interrupted = mission.status == "interrupted"
+    # a refused or failed export is reported at the end, after the tables and pictures
+    export_error = _export(mission, scenario, args.export, fmt, xopts, out) if (
+        args.export and not interrupted) else None
+    if args.export and interrupted:
+        sys.stderr.write(f"the flight was interrupted: {args.export} not written "
+                         f"(uah-jax export --mission {out} --out {args.export} writes "
+                         "what was flown)\n")
     try:
         print(f"scenario {scenario.name}: strategy {args.strategy}, algorithm {args.algo}, "
               f"seed {args.seed}: {mission.status} in {time.perf_counter() - t0:.1f} s "
@@ -225,7 +243,26 @@ def run(args) -> int:
     except KeyboardInterrupt:
         sys.stderr.write("\ninterrupted; the mission record is complete up to here\n")
         return 130
+    if export_error is not None:
+        raise CliError(export_error)
     return 0
+
+
+def _export(mission, scenario, path: str, fmt: str, options: dict, out: str) -> str | None:
+    """Writes the route flown to ``path``; ``None`` when written, else the one line to
+    report once the record, tables and pictures are written."""
+    try:
+        export(mission, path, scenario=scenario, **options)
+    except ExportRefused as e:
+        return (f"{one_line(e)}; nothing else is lost: the mission record is in {out!r} "
+                f"(uah-jax export --mission {out} --out {path} --force writes the route)")
+    except (ImportError, ValueError, TypeError) as e:
+        return f"cannot export the route flown to {path!r}: {one_line(e)}"
+    except OSError as e:
+        msg = one_line(e.strerror or e)
+        return msg if repr(path) in msg else f"cannot write {path!r}: {msg}"
+    print(f"wrote {written(path, fmt)} (the route flown, ending: {options['end']})")
+    return None
 
 
 def format_comparison(cmp: dict) -> str:
