@@ -12,7 +12,10 @@ times, with each threat's R_max iso-line, and :func:`plot_forecast_sweep` a per-
 quantity over time for several values of a forecast option (a sensitivity sweep).
 :func:`forecast_figures` writes all three for a scenario and its
 :class:`~uah_jax.threats.Forecast` as PNGs. The plotting functions take NumPy arrays and
-only draw; boundary cells come from :func:`uah_jax.threats.zones.zone_boundary`. How the
+only draw; boundary cells come from :func:`uah_jax.threats.zones.zone_boundary`. Given
+``geo=scenario.geo`` (as :func:`forecast_figures` passes it), every map and zoomed panel
+also gets the WGS84 lat/lon graticule of its own limits
+(:func:`~uah_jax.plot.graticule.geo_graticule`). How the
 forecast is built is described in ``docs/model.md`` §4 (zones and their boundary: §4.4).
 """
 
@@ -22,6 +25,7 @@ import os
 
 import numpy as np
 
+from uah_jax.plot.graticule import geo_graticule
 from uah_jax.plot.style import (
     THREAT_CYCLE,
     draw_relief,
@@ -71,7 +75,7 @@ def _active(n, active):
 
 
 def plot_diffusion_sequence(prob, times, extent, *, n_times=5, kinds=None, active=None,
-                            decades=4.0, title=None, fig=None):
+                            decades=4.0, title=None, fig=None, geo=None):
     """Diffused probability of every threat at ``n_times`` times (paper Fig. 19).
 
     The forecast starts as one node holding probability 1 and spreads over hundreds of
@@ -91,6 +95,9 @@ def plot_diffusion_sequence(prob, times, extent, *, n_times=5, kinds=None, activ
             scale from 0 to the row's largest value.
         title: figure title.
         fig: a figure to draw into (default: a new one).
+        geo: the scenario's :class:`~uah_jax.geo.Geo` (``scenario.geo``): each panel
+            gets the WGS84 lat/lon graticule of its own window
+            (:func:`~uah_jax.plot.graticule.geo_graticule`); ``None``: km axes only.
 
     Returns:
         The matplotlib ``Figure``: one row of axes per active threat, one column per time.
@@ -133,6 +140,7 @@ def plot_diffusion_sequence(prob, times, extent, *, n_times=5, kinds=None, activ
                 ax.set_ylabel(f"{name}\ny (km)", fontsize=8, color=colour)
             if r == len(k_all) - 1:
                 ax.set_xlabel("x (km)", fontsize=8)
+            geo_graticule(ax, geo)
         fig.colorbar(im, ax=axes[r, :], shrink=0.9, pad=0.01, label="probability per node")
     fig.suptitle(title or "Diffusion of the predicted threat distribution", fontsize=11)
     return fig
@@ -150,7 +158,8 @@ def _zone_layers(ax, zones_k, extent, colour, final_lw=1.6):
 
 
 def plot_zone_boundaries(zones, heights, extent, *, times=None, kinds=None, active=None,
-                         starts=None, headings_deg=None, radius=None, title=None, fig=None):
+                         starts=None, headings_deg=None, radius=None, title=None, fig=None,
+                         geo=None):
     """Final no-fly zone boundaries over the terrain (paper Fig. 20).
 
     Draws, per threat: the area swept by its zone over the horizon (light fill), the
@@ -171,6 +180,9 @@ def plot_zone_boundaries(zones, heights, extent, *, times=None, kinds=None, acti
         radius: ``[K]`` R_max, km.
         title: figure title.
         fig: a figure to draw into.
+        geo: the scenario's :class:`~uah_jax.geo.Geo` (``scenario.geo``): the map and
+            each zoomed panel get the WGS84 lat/lon graticule of their own limits
+            (:func:`~uah_jax.plot.graticule.geo_graticule`); ``None``: km axes only.
 
     Returns:
         The matplotlib ``Figure``. In the zoomed panel of threat ``k`` the boundary cells
@@ -202,6 +214,7 @@ def plot_zone_boundaries(zones, heights, extent, *, times=None, kinds=None, acti
                                     color=colour, lw=1.0))
         ax.plot([], [], color=colour, lw=2, label=name)
     finish_map_axes(ax, extent)
+    geo_graticule(ax, geo)
     t_end = "" if times is None else f" at t = {float(np.asarray(times)[-1]) * 60:.0f} min"
     ax.set_title("final no-fly zone boundaries (line), area swept over the horizon (fill)"
                  + (", R_max (dashed)" if radius is not None else ""), fontsize=9)
@@ -221,12 +234,13 @@ def plot_zone_boundaries(zones, heights, extent, *, times=None, kinds=None, acti
         zx.set_aspect("equal")
         zx.set_title(name, fontsize=8, color=colour)
         zx.tick_params(labelsize=7)
+        geo_graticule(zx, geo)
     fig.suptitle(title or f"Dynamic no-fly zones{t_end}", fontsize=11)
     return fig
 
 
 def plot_particle_tracks(tracks_x, tracks_y, heights, extent, *, n_tracks=25, kinds=None,
-                         active=None, seed=0, title=None, fig=None):
+                         active=None, seed=0, title=None, fig=None, geo=None):
     """A random sample of particle tracks per threat, over the terrain.
 
     Args:
@@ -240,6 +254,9 @@ def plot_particle_tracks(tracks_x, tracks_y, heights, extent, *, n_tracks=25, ki
         seed: NumPy seed of the sample.
         title: figure title.
         fig: a figure to draw into.
+        geo: the scenario's :class:`~uah_jax.geo.Geo` (``scenario.geo``): the map and
+            each zoomed panel get the WGS84 lat/lon graticule of their own limits
+            (:func:`~uah_jax.plot.graticule.geo_graticule`); ``None``: km axes only.
 
     Returns:
         The matplotlib ``Figure``.
@@ -261,6 +278,7 @@ def plot_particle_tracks(tracks_x, tracks_y, heights, extent, *, n_tracks=25, ki
         ax.plot(tx[k, -1, picks[k]], ty[k, -1, picks[k]], ".", ms=2, color=colour)
         ax.plot([], [], color=colour, lw=2, label=name)
     finish_map_axes(ax, extent)
+    geo_graticule(ax, geo)
     ax.set_title(f"{n_tracks} sampled particle tracks per threat (dots: final positions)",
                  fontsize=9)
     for n, k in enumerate(k_all):
@@ -279,12 +297,14 @@ def plot_particle_tracks(tracks_x, tracks_y, heights, extent, *, n_tracks=25, ki
         zx.set_aspect("equal")
         zx.set_title(name, fontsize=8, color=colour)
         zx.tick_params(labelsize=7)
+        geo_graticule(zx, geo)
     fig.suptitle(title or "Monte Carlo particle tracks", fontsize=11)
     return fig
 
 
 def plot_distance_fields(distance, heights, extent, *, times=None, radius=None, kinds=None,
-                         active=None, n_times=3, vmax_km=None, title=None, fig=None):
+                         active=None, n_times=3, vmax_km=None, title=None, fig=None,
+                         geo=None):
     """Distance to the nearest no-fly zone at ``n_times`` times (Remark 2; §4.5).
 
     Each panel shows, at one slice, the horizontal distance d_b (km) from every node to
@@ -306,6 +326,9 @@ def plot_distance_fields(distance, heights, extent, *, times=None, radius=None, 
             largest finite distance).
         title: figure title.
         fig: a figure to draw into.
+        geo: the scenario's :class:`~uah_jax.geo.Geo` (``scenario.geo``): each panel
+            gets the WGS84 lat/lon graticule (:func:`~uah_jax.plot.graticule.geo_graticule`);
+            ``None``: km axes only.
 
     Returns:
         The matplotlib ``Figure``: one map axes per picked slice (in time order), each
@@ -345,6 +368,7 @@ def plot_distance_fields(distance, heights, extent, *, times=None, radius=None, 
             ax.get_legend().remove()
         if times is not None:
             ax.set_title(f"t = {float(np.asarray(times)[s]) * 60:.0f} min", fontsize=9)
+        geo_graticule(ax, geo)
     fig.colorbar(im, ax=list(axes), shrink=0.85, label="distance to the nearest zone d_b (km)")
     fig.suptitle(title or "Distance fields of the dynamic no-fly zones (zones in white)",
                  fontsize=11)
@@ -422,7 +446,9 @@ def forecast_figures(scenario, forecast, out_dir, *, n_times=5, n_tracks=25, dpi
     """Writes the three forecast pictures of ``forecast`` (of ``scenario``) as PNGs.
 
     Each PNG is written atomically (a temporary file, then ``os.replace``), so a failure
-    never leaves a partial picture under the final name.
+    never leaves a partial picture under the final name. A georeferenced
+    scenario (``scenario.geo``) gets the WGS84 lat/lon graticule on every map and zoomed
+    panel (:func:`~uah_jax.plot.graticule.geo_graticule`).
 
     Args:
         scenario: the :class:`~uah_jax.Scenario` that was forecast.
@@ -463,18 +489,21 @@ def forecast_figures(scenario, forecast, out_dir, *, n_times=5, n_tracks=25, dpi
     heading = np.asarray(forecast.tracks.heading)[:k]
     radius = np.asarray(forecast.radius)[:k]
     name = scenario.name
+    geo = getattr(scenario, "geo", None)
     figures = (
         ("diffusion", lambda: plot_diffusion_sequence(
             prob, times, extent, n_times=n_times, kinds=kinds, active=active,
-            title=f"{name}: diffusion of the predicted threat distribution (eqs. 17-18)")),
+            title=f"{name}: diffusion of the predicted threat distribution (eqs. 17-18)",
+            geo=geo)),
         ("zones", lambda: plot_zone_boundaries(
             zones, heights, extent, times=times, kinds=kinds, active=active,
             starts=np.stack([tx[:, 0, 0], ty[:, 0, 0]], -1),
             headings_deg=45.0 * heading[:, 0, 0], radius=radius,
-            title=f"{name}: dynamic no-fly zones at t = {times[-1] * 60:.0f} min")),
+            title=f"{name}: dynamic no-fly zones at t = {times[-1] * 60:.0f} min", geo=geo)),
         ("tracks", lambda: plot_particle_tracks(
             tx, ty, heights, extent, n_tracks=n_tracks, kinds=kinds, active=active,
-            title=f"{name}: Monte Carlo particle tracks ({tx.shape[2]} per threat)")),
+            title=f"{name}: Monte Carlo particle tracks ({tx.shape[2]} per threat)",
+            geo=geo)),
     )
     out = []
     for suffix, draw in figures:

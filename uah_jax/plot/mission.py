@@ -10,7 +10,11 @@
 * :func:`plot_exposure`: the strategies' true exposure side by side;
 * :func:`mission_figures` writes them as PNGs.
 
-Nothing here runs JAX: the record (:class:`~uah_jax.mission.Mission`) holds NumPy arrays.
+The record of a georeferenced scenario (``scenario["terrain"]["geo"]``) gets its WGS84
+lat/lon graticule (:func:`~uah_jax.plot.graticule.geo_graticule`): exact lines with
+labels on the top and right edges of the top view, the same lines draped over the
+terrain and labelled at their east and north ends in 3-D. Nothing here runs JAX: the
+record (:class:`~uah_jax.mission.Mission`) holds NumPy arrays.
 """
 
 from __future__ import annotations
@@ -19,6 +23,8 @@ import os
 
 import numpy as np
 
+from uah_jax.georef import Geo
+from uah_jax.plot.graticule import geo_graticule
 from uah_jax.plot.style import (
     draw_relief,
     finish_map_axes,
@@ -40,6 +46,15 @@ _ZONE = "crimson"
 def _extent(mission):
     b = mission.scenario["bounds"]
     return (b[0], b[1], b[2], b[3])
+
+
+def _geo(mission):
+    """The record's :class:`~uah_jax.geo.Geo` (its scenario dict's ``terrain.geo``), or
+    ``None``."""
+    g = (mission.scenario.get("terrain") or {}).get("geo")
+    if g is None or isinstance(g, Geo):
+        return g
+    return Geo(**g)
 
 
 def _plan_colours(n):
@@ -72,7 +87,7 @@ def plot_replanning(mission, heights, *, ax=None):
         ax: an ``Axes`` to draw on (default: a new figure).
 
     Returns:
-        The ``Figure``.
+        The ``Figure``; a georeferenced record's map has the lat/lon graticule.
     """
     plt = pyplot()
     if ax is None:
@@ -126,6 +141,7 @@ def plot_replanning(mission, heights, *, ax=None):
                  "true start (dotted) and end (solid)", fontsize=9)
     finish_map_axes(ax, ext)
     ax.legend(loc="upper left", fontsize=7, framealpha=0.85, ncol=2)
+    geo_graticule(ax, _geo(mission))
     return fig
 
 
@@ -138,7 +154,9 @@ def plot_mission_3d(mission, heights, *, stride=None):
         stride: terrain subsampling (default: ~60 nodes per side).
 
     Returns:
-        The ``Figure``.
+        The ``Figure``. A georeferenced record's view has the exact WGS84 parallels and
+        meridians draped 5 m over the terrain, each labelled at its east or north end
+        (3-D axes have no secondary axes; the km ticks stay).
     """
     plt = pyplot()
     h = np.asarray(heights, np.float64)
@@ -187,6 +205,7 @@ def plot_mission_3d(mission, heights, *, stride=None):
     ax.set_ylabel("y (km)")
     ax.set_zlabel("z (m)")
     ax.view_init(elev=38, azim=-115)
+    geo_graticule(ax, _geo(mission), z=lambda x, y: gh(x, y) + 5.0)
     ax.set_title(f"{mission.scenario['name']}: plans and flown track ({mission.strategy})",
                  fontsize=10)
     ax.legend(loc="upper left", fontsize=7)

@@ -1,17 +1,19 @@
 """The picture of a scenario and of paths over it: the map from above, altitude below.
 
 :func:`plot_scenario` draws the map from above (terrain shading and contours, each
-threat's R_max circle coloured by type with its heading, S and T) with any number of
-paths, e.g. decoded waypoints (eq. 1), and beneath it the altitude profile of each path
-over the terrain it crosses, with the terrain + H_safe floor below which the collision
-penalty g3 counts (eq. 37; ``docs/model.md`` §5.8). It only draws: the ground under a path
-is sampled from the scenario's height grid with NumPy.
+threat's R_max circle coloured by type with its heading, S and T, and the WGS84 lat/lon
+graticule of :func:`~uah_jax.plot.graticule.geo_graticule` when the scenario is
+georeferenced) with any number of paths, e.g. decoded waypoints (eq. 1), and beneath it
+the altitude profile of each path over the terrain it crosses, with the terrain + H_safe
+floor below which the collision penalty g3 counts (eq. 37; ``docs/model.md`` §5.8). It
+only draws: the ground under a path is sampled from the scenario's height grid with NumPy.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
+from uah_jax.plot.graticule import geo_graticule
 from uah_jax.plot.style import (
     PATH_COLOURS,
     THREAT_COLOURS,
@@ -41,7 +43,10 @@ def plot_scenario(scenario, paths=None, labels=None, title=None, fig=None):
 
     Returns:
         The matplotlib ``Figure``: the map axes first, the profile axes second. Path ``i``
-        is the map line labelled ``labels[i]`` whose vertices are its waypoints.
+        is the map line labelled ``labels[i]`` whose vertices are its waypoints. With
+        ``scenario.geo`` set, the map also has the lat/lon graticule of
+        :func:`~uah_jax.plot.graticule.geo_graticule` (lines and secondary axes that
+        belong to the map axes, ``fig.axes`` is unchanged); without it, nothing is added.
 
     Raises:
         ValueError: if a path is not ``[m, 3]`` with ``m >= 2``, or the number of labels
@@ -100,6 +105,7 @@ def plot_scenario(scenario, paths=None, labels=None, title=None, fig=None):
             prof.plot(dist, ground + scenario.uah.h_safe, "k:", lw=0.8, label="terrain + H_safe")
         prof.plot(dist, dense[:, 2], color=colour, ls=ls, lw=1.8, label=lab)
     finish_map_axes(ax, ext)
+    geo_graticule(ax, getattr(scenario, "geo", None))  # lat/lon when georeferenced
     ax.set_title(title or f"{scenario.name}: terrain, threats (R_max), S and T")
     prof.set_xlabel("horizontal distance along the path (km)")
     prof.set_ylabel("altitude (m)")
