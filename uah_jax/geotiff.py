@@ -55,7 +55,7 @@ from uah_jax._deps import require
 from uah_jax.georef import Geo, check_projected
 
 __all__ = ["GeoRaster", "read_geotiff", "read_geotiff_cached", "NODATA_RULES", "TiffInfo",
-           "inspect_tiff"]
+           "inspect_tiff", "undecodable_error"]
 
 #: What to do with nodata nodes: fill with the nearest valid height, or refuse the file.
 NODATA_RULES = ("nearest", "error")
@@ -224,8 +224,9 @@ def _compression_name(code) -> str:
         return str(getattr(code, "name", code))
 
 
-def _undecodable(path: str, compression, err: BaseException | None, reader: str) -> ValueError:
-    """The one-line error for pixels that no reader here could decode.
+def undecodable_error(path: str, compression, err: BaseException | None, reader: str) -> ValueError:
+    """The one-line error for pixels that no reader here could decode (shared by the
+    GeoTIFF reader and the scenario's plain-TIFF path).
 
     Args:
         path: the file (already checked whole by :func:`inspect_tiff`).
@@ -390,7 +391,7 @@ def _pillow_pixels(path: str, compression, err) -> np.ndarray:
         with Image.open(path) as img:
             return np.asarray(img)
     except Exception:  # noqa: BLE001 - any decoder failure: report tifffile's reason
-        raise _undecodable(path, compression, err, "tifffile or Pillow") from None
+        raise undecodable_error(path, compression, err, "tifffile or Pillow") from None
 
 
 def read_geotiff(path, *, nodata: str = "nearest", crs: str | None = None) -> GeoRaster:

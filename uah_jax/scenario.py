@@ -497,7 +497,7 @@ def _plain_tiff(spec: TerrainSpec) -> np.ndarray:
     """A TIFF read as a plain image, once checked to be a whole TIFF that is not a
     GeoTIFF (a GeoTIFF read so would lose its georeference, and a north-up one would be
     mirrored north-south)."""
-    from uah_jax.geotiff import _undecodable, inspect_tiff
+    from uah_jax.geotiff import inspect_tiff, undecodable_error
 
     info = inspect_tiff(spec.path)
     if info.georeferenced:
@@ -512,7 +512,7 @@ def _plain_tiff(spec: TerrainSpec) -> np.ndarray:
     except FileNotFoundError:
         raise
     except OSError as e:  # Pillow: a codec it lacks, or damaged compressed data
-        raise _undecodable(spec.path, info.compression, e, "Pillow") from None
+        raise undecodable_error(spec.path, info.compression, e, "Pillow") from None
 
 
 #: Rounding slack (m) of the under-the-terrain check: the cost samples the terrain in

@@ -17,7 +17,6 @@ each at the end, ``warning: <message> (<count> times)``, instead of one raw
 from __future__ import annotations
 
 import contextlib
-import datetime
 import json
 import math
 import os
@@ -30,8 +29,8 @@ from uah_jax import scenarios
 from uah_jax.scenario import Scenario
 from uah_jax.threats.forecast.config import split_options
 
-__all__ = ["CliError", "command_parser", "add_out_option", "load_scenario", "check_out_dir",
-           "write_png", "format_terms", "one_line", "add_forecast_option",
+__all__ = ["CliError", "probe_folder", "command_parser", "add_out_option", "load_scenario",
+           "check_out_dir", "write_png", "format_terms", "one_line", "add_forecast_option",
            "forecast_options", "collect_warnings", "add_export_options", "export_options",
            "check_export_destination", "written", "parse_latlon"]
 
@@ -127,12 +126,22 @@ def check_out_dir(out: str) -> str:
         raise CliError(f"output folder {out!r} is an existing file, not a folder")
     try:
         os.makedirs(out, exist_ok=True)
-        fd, probe = tempfile.mkstemp(dir=out, prefix=".uah-jax-probe-")
-        os.close(fd)
-        os.unlink(probe)
+        probe_folder(out)
     except OSError as e:
         raise CliError(f"cannot write to output folder {out!r}: {e.strerror or e}") from None
     return out
+
+
+def probe_folder(folder: str) -> None:
+    """Creates and removes a file in ``folder``: the one sure test that this process can
+    write there (permission bits, ACLs, read-only mounts, quotas all answer it).
+
+    Raises:
+        OSError: the folder cannot be written.
+    """
+    fd, probe = tempfile.mkstemp(dir=folder, prefix=".uah-jax-probe-")
+    os.close(fd)
+    os.unlink(probe)
 
 
 def write_png(fig, path: str, *, dpi: int = 110) -> str:
@@ -305,18 +314,13 @@ def add_export_options(parser) -> None:
 def _start_time(text: str | None):
     if text is None:
         return None
-    iso = text.strip()
-    if iso[-1:] in ("Z", "z"):  # UTC; Python 3.10's fromisoformat does not read "Z"
-        iso = iso[:-1] + "+00:00"
+    from uah_jax.geo import start_time_utc
+
     try:
-        t = datetime.datetime.fromisoformat(iso)
-    except ValueError:
-        raise CliError(f"--start-time {text!r} is not an ISO 8601 date and time, e.g. "
-                       "2025-06-01T08:00:00Z") from None
-    if t.tzinfo is None or t.utcoffset() is None:
-        raise CliError(f"--start-time {text!r} has no time zone: add one, e.g. "
-                       f"{text.strip()}Z (UTC) or {text.strip()}+08:00")
-    return t
+        return start_time_utc(text)
+    except ValueError as e:  # the library names its keyword; the command, its flag
+        raise CliError(one_line(e).replace(f"`start_time` (={text!r})",
+                                           f"--start-time {text!r}")) from None
 
 
 def export_options(args) -> dict:

@@ -22,9 +22,8 @@ from __future__ import annotations
 import math
 import os
 import shlex
-import tempfile
 
-from uah_jax.cli._common import CliError, command_parser, one_line, parse_latlon
+from uah_jax.cli._common import CliError, command_parser, one_line, parse_latlon, probe_folder
 
 __all__ = ["add_parser", "run", "NEGATIVE_VALUE_FLAGS"]
 
@@ -80,9 +79,7 @@ def _check_destination(path: str) -> str:
     if not os.path.isdir(folder):
         raise CliError(f"cannot write {path!r}: the folder {folder!r} does not exist")
     try:
-        fd, probe = tempfile.mkstemp(dir=folder, prefix=".uah-jax-probe-")
-        os.close(fd)
-        os.unlink(probe)
+        probe_folder(folder)
     except OSError as e:
         raise CliError(f"cannot write {path!r}: folder {folder!r}: {e.strerror or e}") from None
     return path

@@ -8,7 +8,7 @@ it when called and raise an ``ImportError`` naming the extra otherwise.
 """
 
 from uah_jax.geo._check import ExportRefused, RouteCheck, check_route
-from uah_jax.geo._export import ENDS, FORMATS, check_destination, export
+from uah_jax.geo._export import ENDS, FORMATS, check_destination, export, start_time_utc
 from uah_jax.geo._route import Route, route
 from uah_jax.geo.build import geo_scenario
 from uah_jax.geo.geojson import add_geojson, read_geojson
@@ -19,5 +19,5 @@ __all__ = [
     "Geo", "WGS84", "GeoRaster", "read_geotiff", "NODATA_RULES", "read_geojson",
     "add_geojson", "geo_scenario", "export", "route", "Route", "FORMATS", "ENDS",
     "check_route", "RouteCheck", "ExportRefused", "check_destination", "inspect_tiff",
-    "TiffInfo",
+    "TiffInfo", "start_time_utc",
 ]

@@ -95,7 +95,7 @@ from uah_jax.geo._route import Route, route
 from uah_jax.rings import orient
 from uah_jax.terrain import ground_height
 
-__all__ = ["export", "FORMATS", "ENDS", "check_destination"]
+__all__ = ["export", "FORMATS", "ENDS", "check_destination", "start_time_utc"]
 
 #: Formats and the file suffixes that select them (``.mission`` is QGroundControl's JSON
 #: plan too: QGroundControl reads only ``.waypoints`` and ``.txt`` as text).
@@ -240,8 +240,14 @@ def _areas(r: Route, end_h: float) -> list[_Area]:
 # Times and metadata
 # ---------------------------------------------------------------------------------------
 
-def _start_time(start_time) -> datetime.datetime:
-    """``start_time`` as an aware UTC datetime (whole seconds); ``None``: now."""
+def start_time_utc(start_time=None) -> datetime.datetime:
+    """An export's ``start_time`` as an aware UTC ``datetime`` (whole seconds): a
+    timezone-aware ``datetime``, or an ISO 8601 string with its zone (a trailing ``Z``
+    read on every Python); ``None``: now.
+
+    Raises:
+        ValueError: not ISO 8601, or no time zone. TypeError: another type.
+    """
     if start_time is None:
         t = datetime.datetime.now(datetime.timezone.utc)
     elif isinstance(start_time, datetime.datetime):
@@ -444,7 +450,7 @@ def geojson_dict(r: Route, *, start_time=None, geoid_undulation_m: float | None 
     goes into the top-level foreign member ``"uah_jax"``."""
     g = _geo_of(r)
     s = r.scenario
-    start = _start_time(start_time)
+    start = start_time_utc(start_time)
     end_h = _end_h(r, g)
     if geoid_undulation_m is None:
         coords = [[float(lo), float(la)] for lo, la in zip(g.lon, g.lat)]
@@ -506,7 +512,7 @@ def _area_label(p: dict) -> str:
 def _kml_text(r: Route, *, start_time=None, meta: dict | None = None) -> str:
     g = _geo_of(r)
     s = r.scenario
-    start = _start_time(start_time)
+    start = start_time_utc(start_time)
     desc = "; ".join(f"{i}: AMSL {a:.1f} m, AGL {h:.1f} m, t {t:.4f} h"
                      for i, (a, h, t) in enumerate(zip(g.amsl, g.agl, g.t_h)))
     out = ['<?xml version="1.0" encoding="UTF-8"?>',
@@ -655,7 +661,7 @@ def export(plan_or_mission, path, format: str | None = None, *, scenario=None,
     fmt = _format_of(path, format)
     _check_options(firmware, end)
     _check_force(force)
-    start = _start_time(start_time)
+    start = start_time_utc(start_time)
     if geoid_undulation_m is not None:
         n = float(geoid_undulation_m)
         if not (math.isfinite(n) and abs(n) <= 150.0):
