@@ -60,3 +60,41 @@ def run_with_cpu_devices(script: str, n_devices: int = 2, timeout: float = 300) 
     assert proc.returncode == 0, proc.stderr[-3000:]
     line = next(ln for ln in proc.stdout.splitlines() if ln.startswith("RESULT"))
     return json.loads(line[len("RESULT"):])
+
+
+def check_optimiser_clears_the_zone(scenario, problem, out, max_iter: int) -> None:
+    """CTS-ABC plans around the scenario's zone: ``assess`` calls the path clear and a
+    success, and it exports without ``force`` (every export check passes). Shared by the
+    real-DEM test and its GeoTIFF twin."""
+    import numpy as np
+
+    import uah_jax
+
+    res = uah_jax.optim.solve("cts-abc-anchored", jax.random.key(0), uah_jax.path_objective,
+                              problem.lower, problem.upper, data=problem, max_iter=max_iter)
+    a = jax.jit(uah_jax.assess)(problem, res.best_x)
+    assert bool(a.clear), np.asarray(a.closest)
+    assert bool(a.success)
+    wp = np.asarray(uah_jax.decode(problem, res.best_x))
+    uah_jax.export(wp, out / "m.plan", scenario=scenario)
+    assert (out / "m.plan").stat().st_size > 0
+
+
+def check_plan_path_clears_the_zone(scenario, problem, out, max_evals: int) -> None:
+    """``plan_path`` clears the scenario's zone, and its result exports as is to a
+    ``.waypoints`` whose items are home, the take-off at S (22), then a NAV_WAYPOINT (16)
+    per further point among the speed and end items. Shared by the real-DEM test and its
+    GeoTIFF twin."""
+    import numpy as np
+
+    import uah_jax
+
+    r = uah_jax.plan_path(jax.random.key(1), problem, max_evals=max_evals)
+    assert bool(r.assessment.clear), np.asarray(r.assessment.closest)
+    assert bool(r.assessment.success)
+    uah_jax.export(r, out / "m.waypoints", scenario=scenario)
+    lines = (out / "m.waypoints").read_text().splitlines()
+    assert lines[0] == "QGC WPL 110"
+    commands = [int(line.split("\t")[3]) for line in lines[1:]]
+    assert commands[1] == 22
+    assert commands[2:].count(16) == len(np.asarray(r.waypoints)) - 1

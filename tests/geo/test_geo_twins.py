@@ -20,6 +20,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from helpers import check_optimiser_clears_the_zone, check_plan_path_clears_the_zone
 
 import uah_jax
 from uah_jax.geo import add_geojson, export, geo_scenario, read_geojson, read_geotiff
@@ -205,20 +206,25 @@ def _feature(geom, **props):
     return {"type": "Feature", "geometry": geom, "properties": props}
 
 
+def _zone_scenario(path, ring, margin_m, s_xy, t_xy, **options):
+    """``geo_scenario`` on the GeoTIFF ``path`` with one GeoJSON zone ``ring`` (local km,
+    written as lon/lat) and S, T given as the lat/lon of local points ``s_xy``, ``t_xy``."""
+    geo = read_geotiff(path).geo
+    lat, lon = geo.to_latlon([p[0] for p in ring], [p[1] for p in ring])
+    gj = {"type": "FeatureCollection", "features": [_feature(
+        {"type": "Polygon", "coordinates": [[[float(a), float(b)] for a, b in zip(lon, lat)]]},
+        name="exclusion", margin_m=margin_m)]}
+    (slat, slon), (tlat, tlon) = (geo.to_latlon(*s_xy), geo.to_latlon(*t_xy))
+    return geo_scenario(path, gj, start=(float(slat), float(slon)),
+                        target=(float(tlat), float(tlon)), **options)
+
+
 def test_twin_zone_distance_on_a_geotiff_equals_shapely(dem):
     """Twin of ``test_zone_distance_on_the_real_dem_equals_shapely``: a GeoJSON zone
     blocking the straight S -> T line, through ``geo_scenario`` (S and T as lat/lon)."""
     path, _ = dem
-    geo = read_geotiff(path).geo
     ring = [(0.10, 0.03), (0.15, 0.04), (0.16, 0.16), (0.11, 0.15), (0.10, 0.03)]  # km
-    lat, lon = geo.to_latlon([p[0] for p in ring], [p[1] for p in ring])
-    gj = {"type": "FeatureCollection", "features": [_feature(
-        {"type": "Polygon", "coordinates": [[[float(a), float(b)] for a, b in zip(lon, lat)]]},
-        name="exclusion", margin_m=5)]}
-    slat, slon = geo.to_latlon(0.02, 0.09)
-    tlat, tlon = geo.to_latlon(0.24, 0.09)
-    s = geo_scenario(path, gj, start=(float(slat), float(slon)),
-                     target=(float(tlat), float(tlon)))
+    s = _zone_scenario(path, ring, 5, (0.02, 0.09), (0.24, 0.09))
     assert s.start[:2] == pytest.approx((0.02, 0.09), abs=1e-9)
     (zone,) = s.zones
     np.testing.assert_allclose(zone.polygons[0][0], ring, atol=1e-9)
@@ -237,48 +243,22 @@ def test_twin_zone_distance_on_a_geotiff_equals_shapely(dem):
 def wide_zone(wide_dem):
     """A scenario on the 6 x 3 km GeoTIFF whose GeoJSON zone blocks the straight S -> T
     line (the real-DEM ``dem_zone``'s twin, at a speed the small map allows turning)."""
-    geo = read_geotiff(wide_dem).geo
     ring = [(2.6, 0.6), (3.4, 0.7), (3.3, 2.4), (2.7, 2.3), (2.6, 0.6)]  # km; blocks y = 1.5
-    lat, lon = geo.to_latlon([p[0] for p in ring], [p[1] for p in ring])
-    gj = {"type": "FeatureCollection", "features": [_feature(
-        {"type": "Polygon", "coordinates": [[[float(a), float(b)] for a, b in zip(lon, lat)]]},
-        name="exclusion", margin_m=50)]}
-    slat, slon = geo.to_latlon(0.3, 1.5)
-    tlat, tlon = geo.to_latlon(5.7, 1.5)
-    s = geo_scenario(wide_dem, gj, start=(float(slat), float(slon)),
-                     target=(float(tlat), float(tlon)), uah=UAHParams(speed_kmh=60.0))
+    s = _zone_scenario(wide_dem, ring, 50, (0.3, 1.5), (5.7, 1.5),
+                       uah=UAHParams(speed_kmh=60.0))
     problem = uah_jax.make_problem(s, field=scenario_field(s), n_waypoints=6)
     assert not bool(jax.jit(uah_jax.assess)(problem, uah_jax.straight_line(problem)).clear)
     return s, problem
 
 
 def test_twin_registry_optimiser_clears_the_zone(wide_zone, tmp_path):
-    """Twin of ``test_registry_optimiser_clears_the_zone_on_the_real_dem``: planned
-    around the GeoJSON zone, and exported without ``force`` (every check passes)."""
-    s, problem = wide_zone
-    res = uah_jax.optim.solve("cts-abc-anchored", jax.random.key(0), uah_jax.path_objective,
-                              problem.lower, problem.upper, data=problem, max_iter=100)
-    a = jax.jit(uah_jax.assess)(problem, res.best_x)
-    assert bool(a.clear), np.asarray(a.closest)
-    assert bool(a.success)
-    wp = np.asarray(uah_jax.decode(problem, res.best_x))
-    uah_jax.export(wp, tmp_path / "m.plan", scenario=s)
-    assert (tmp_path / "m.plan").stat().st_size > 0
+    """Twin of ``test_registry_optimiser_clears_the_zone_on_the_real_dem``."""
+    check_optimiser_clears_the_zone(*wide_zone, tmp_path, max_iter=100)
 
 
 def test_twin_plan_path_clears_the_zone(wide_zone, tmp_path):
     """Twin of ``test_plan_path_clears_the_zone_on_the_real_dem``."""
-    s, problem = wide_zone
-    r = uah_jax.plan_path(jax.random.key(1), problem, max_evals=1000)
-    assert bool(r.assessment.clear), np.asarray(r.assessment.closest)
-    assert bool(r.assessment.success)
-    uah_jax.export(r, tmp_path / "m.waypoints", scenario=s)  # a PlanResult exports as is
-    lines = (tmp_path / "m.waypoints").read_text().splitlines()
-    assert lines[0] == "QGC WPL 110"
-    # Home (item 0), the takeoff at S (22), then a NAV_WAYPOINT (16) for each further point.
-    commands = [int(line.split("\t")[3]) for line in lines[1:]]
-    assert commands[1] == 22
-    assert commands[2:].count(16) == len(np.asarray(r.waypoints)) - 1
+    check_plan_path_clears_the_zone(*wide_zone, tmp_path, max_evals=1000)
 
 
 # ---------------------------------------------------------------------------------------

@@ -9,6 +9,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from helpers import check_optimiser_clears_the_zone, check_plan_path_clears_the_zone
 
 import uah_jax
 from uah_jax.geo import Geo, add_geojson, geo_scenario, read_geojson
@@ -212,27 +213,8 @@ def test_zone_distance_on_the_real_dem_equals_shapely(dem_zone):
 
 
 def test_registry_optimiser_clears_the_zone_on_the_real_dem(dem_zone, tmp_path):
-    s, problem = dem_zone
-    res = uah_jax.optim.solve("cts-abc-anchored", jax.random.key(0), uah_jax.path_objective,
-                              problem.lower, problem.upper, data=problem, max_iter=150)
-    a = jax.jit(uah_jax.assess)(problem, res.best_x)
-    assert bool(a.clear), np.asarray(a.closest)
-    assert bool(a.success)
-    wp = np.asarray(uah_jax.decode(problem, res.best_x))
-    uah_jax.export(wp, tmp_path / "m.plan", scenario=s)
-    assert (tmp_path / "m.plan").stat().st_size > 0
+    check_optimiser_clears_the_zone(*dem_zone, tmp_path, max_iter=150)
 
 
 def test_plan_path_clears_the_zone_on_the_real_dem(dem_zone, tmp_path):
-    s, problem = dem_zone
-    r = uah_jax.plan_path(jax.random.key(1), problem, max_evals=6000)
-    assert bool(r.assessment.clear), np.asarray(r.assessment.closest)
-    assert bool(r.assessment.success)
-    uah_jax.export(r, tmp_path / "m.waypoints", scenario=s)  # a PlanResult exports as is
-    lines = (tmp_path / "m.waypoints").read_text().splitlines()
-    assert lines[0] == "QGC WPL 110"
-    # Home (item 0), the takeoff at S (22), then a NAV_WAYPOINT (16) for each further point
-    # among the speed and end items.
-    commands = [int(line.split("\t")[3]) for line in lines[1:]]
-    assert commands[1] == 22
-    assert commands[2:].count(16) == len(np.asarray(r.waypoints)) - 1
+    check_plan_path_clears_the_zone(*dem_zone, tmp_path, max_evals=6000)
