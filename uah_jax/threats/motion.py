@@ -59,6 +59,10 @@ Everything is a pure function of ``(key, state, params, terrain, t)``: one step 
 trajectory is a ``lax.scan`` and particles/threats are ``vmap`` (see
 :mod:`uah_jax.threats.forecast`).
 
+:func:`step_with_uniform`'s optional keywords ``turn_factor``, ``toward`` and ``chase``
+bend steps 3 and 5 for a true world that moves unlike the forecast's model
+(:mod:`uah_jax.mission.world`); left at ``None`` they change nothing.
+
 References: Wang et al., eqs. 2–16, Tables 1 and 3.
 """
 
@@ -245,11 +249,33 @@ def _terrain_factor(abs0, sum_abs, params: StepParams):
                      jnp.where(abs0 <= params.max_slope, slope_val, 0.0))
 
 
-def step_with_uniform(u, state: ThreatState, params: StepParams, terrain: Terrain, t):
+def step_with_uniform(u, state: ThreatState, params: StepParams, terrain: Terrain, t, *,
+                      turn_factor=None, toward=None, chase=None):
     """:func:`step` with its one uniform draw ``u`` in [0, 1) given (for batched RNG).
 
+    The keywords bend the model for a *true* world that moves differently from the one
+    the forecast assumes (:mod:`uah_jax.mission.world`, ``docs/model.md``); left at
+    ``None`` they add no operation, so the model's steps are unchanged bit for bit.
+
+    Args:
+        u, state, params, terrain, t: as for :func:`step`.
+        turn_factor: scales the turn probability ``1 - p`` of eqs. 2–3, clipped to
+            [0, 1] (the keep probability becomes its complement): ``< 1`` keeps headings
+            longer than the model, ``> 1`` turns more often. A factor of 1 reproduces the
+            model exactly.
+        toward: a point ``[2]`` (x, y km), e.g. the helicopter. Where ``chase`` holds,
+            the threat takes, instead of eq. 12's roulette, the candidate whose direction
+            is closest to its bearing to the point (largest projection on it), among the
+            candidates not slope-blocked; then it moves as the model moves (eq. 16, the
+            map-edge rule, the speed update). All blocked, or the point exactly at the
+            threat: the roulette's outcome stands.
+        chase: bool, whether this step chases ``toward`` (default: always, when
+            ``toward`` is given).
+
     Returns:
-        ``(new_state, info)``: a :class:`ThreatState` and a :class:`StepInfo`.
+        ``(new_state, info)``: a :class:`ThreatState` and a :class:`StepInfo`
+        (``info.p`` and ``info.probs`` are those after ``turn_factor``; ``info.turn``
+        the turn taken, chased or drawn).
     """
     x, y, h, v = state
     f32 = jnp.float32
@@ -264,6 +290,11 @@ def step_with_uniform(u, state: ThreatState, params: StepParams, terrain: Terrai
     pi_v = jnp.where(v >= params.mean_speed, params.tau1, params.tau2)
     p = params.pi_i * pi_v * pi_t
     q = 1.0 - p
+    if turn_factor is not None:
+        # q in [0, 1], so q * 1 = q and p stays p exactly for a factor of 1.
+        q_new = jnp.clip(q * turn_factor, 0.0, 1.0)
+        p = jnp.where(q_new == q, p, 1.0 - q_new)
+        q = q_new
     raw = jnp.stack([q / 6.0, q / 3.0, p, q / 3.0, q / 6.0])
     allowed = jnp.logical_or(~params.slope_block, absl <= params.max_slope)
     w = jnp.where(allowed, raw, 0.0)
@@ -272,6 +303,13 @@ def step_with_uniform(u, state: ThreatState, params: StepParams, terrain: Terrai
     stuck = total <= 0
     cum_n = cum / jnp.where(stuck, 1.0, total)
     idx = jnp.minimum(jnp.sum((cum_n <= u).astype(jnp.int32)), 4)
+    if toward is not None:
+        dx, dy = toward[0] - x, toward[1] - y
+        gain = jnp.where(allowed, cx * dx + sx * dy, -jnp.inf)  # |d| cos(angle to bearing)
+        go = (dx * dx + dy * dy) > 0
+        if chase is not None:
+            go = go & chase
+        idx = jnp.where(go, jnp.argmax(gain).astype(idx.dtype), idx)
     probs = jnp.where(stuck, 0.0, w / jnp.where(stuck, 1.0, total))
     turn = jnp.where(stuck, 0, turns[idx])
     h_new = jnp.mod(h + turn, 8)
