@@ -145,7 +145,7 @@ class ThreatPicture:
         return field if self.zones is None else stack_fields(field, self.zones)
 
     def observe(self, key, t: float, states: ThreatState, noise: float = 0.0, *,
-                live_h: float | None = None) -> PictureView:
+                live_h: float | None = None, near=None) -> PictureView:
         """The picture from observed threat ``states`` at time ``t`` h.
 
         Args:
@@ -156,11 +156,17 @@ class ThreatPicture:
                 start with it).
             live_h: forecast only the slices up to ``t + live_h`` (a check-only
                 observation); ``None``: the whole horizon.
+            near: ``(points [P, >=2], times [P], valid [P])``: with ``live_h``, the
+                timed points the view's :meth:`margins` will be asked about: only the
+                threats' zones those points could be within R_max of are computed
+                (:func:`~uah_jax.threats.forecast.api.refresh_zones`); their margins
+                are then the full forecast's where they are <= 0 (a conflict), and
+                farther ones may read +inf. A forecast picture only.
         """
         if self.predictive:
             # obs_sigma_km is a traced forecast parameter: the observation's noise
             fc = refresh_zones(key, self._prepared_with_noise(noise), t, states,
-                               live_h=live_h)
+                               live_h=live_h, near=near)
             jax.block_until_ready(fc.zone_crop)
             return PictureView(t, forecast=fc,
                                pending=None if live_h is None else (key, states, noise))

@@ -138,18 +138,33 @@ def _n_live(live_h, n_slices: int, dt_h: float):
 
 
 def refresh_zones(key, prepared: PreparedForecast, t0=0.0, states: ThreatState | None = None,
-                  *, live_h=None) -> Forecast:
+                  *, live_h=None, near=None) -> Forecast:
     """:func:`forecast_zones` from inputs prepared once (:func:`~uah_jax.threats.forecast.
     inputs.prepare_forecast`): the same zones, bit for bit, as ``forecast_zones(key,
     scenario, t0, horizon_h, states=states, live_h=live_h, **options)`` with the
     preparation's scenario, horizon and options, without validating and rebuilding the
     slots, step parameters and kernels at every call (the replanning driver refreshes
     its picture this way at every control step).
+
+    ``near = (points [P, >=2], times [P])`` or ``(points, times, valid [P])``: the
+    forecast will only be asked whether those timed points (x, y km; h) are within
+    R_max of a zone (:meth:`~uah_jax.threats.forecast.result.Forecast.distance_at`, the
+    driver's collision check), so only the (threat, slice) pairs one of them could be
+    within R_max of are diffused and thresholded
+    (:func:`~uah_jax.threats.forecast.stages.near_pairs`); the other zones are empty.
+    At those points the answer is the full forecast's; the distances of points farther
+    than R_max may read +inf instead of their value.
     """
     if live_h is not None and not is_tracer(live_h):
         check_float("live_h", live_h, 0.0)
     p = forecast_inputs_at(prepared, t0, states)
-    return _run_inputs(key, p, prepared.scenario, t0, table=False, live_h=live_h)
+    if near is not None:
+        pts = jnp.asarray(near[0], jnp.float32)
+        tq = jnp.asarray(near[1], jnp.float32)
+        valid = (jnp.ones(tq.shape, bool) if len(near) < 3
+                 else jnp.asarray(near[2], bool))
+        near = (pts[:, 0], pts[:, 1], tq, valid)
+    return _run_inputs(key, p, prepared.scenario, t0, table=False, live_h=live_h, near=near)
 
 
 def _run(key, scenario, t0, horizon_h, states, options, *, table: bool, live_h) -> Forecast:
@@ -158,7 +173,7 @@ def _run(key, scenario, t0, horizon_h, states, options, *, table: bool, live_h) 
 
 
 def _run_inputs(key, p: ForecastInputs, scenario, t0, *, table: bool, live_h,
-                stacklevel: int = 4) -> Forecast:
+                stacklevel: int = 4, near=None) -> Forecast:
     cfg, fp, host = p.options
     terrain = forecast_grid(scenario, host.grid_cell_km)
     h, w = terrain.heights.shape
@@ -171,7 +186,7 @@ def _run_inputs(key, p: ForecastInputs, scenario, t0, *, table: bool, live_h,
     args = (key, p.init, p.step_params, terrain, p.kernel, f32(fp.coverage),
             f32(fp.obs_sigma_km), f32(t0), p.radius, p.kind, p.active)
     n_live = jnp.int32(p.n_slices) if table else _n_live(live_h, p.n_slices, float(host.dt_h))
-    fc = zones_program(*args, n_live, cfg=cfg, n_slices=p.n_slices)
+    fc = zones_program(*args, n_live, near, cfg=cfg, n_slices=p.n_slices)
     if table:
         tab, exact = table_stage(fc.zone_crop, fc.origin, terrain, rows=cfg.distance_rows,
                                  field_dtype=cfg.field_dtype)

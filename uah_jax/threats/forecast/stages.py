@@ -24,7 +24,7 @@ import jax.numpy as jnp
 from jax import lax
 
 from uah_jax.terrain import Terrain
-from uah_jax.threats.diffusion import diffuse
+from uah_jax.threats.diffusion import DIRECT_TAPS, diffuse
 from uah_jax.threats.distance import decode_keys, zone_distance_keys
 from uah_jax.threats.forecast.config import ForecastConfig
 from uah_jax.threats.forecast.result import Forecast
@@ -33,6 +33,7 @@ from uah_jax.threats.motion import StepParams, ThreatState, step_with_uniform
 from uah_jax.threats.zones import no_fly_zones
 
 __all__ = ["simulate", "crop_origins", "occupancy_crops", "zones_stage", "table_stage",
+           "near_pairs",
            "zones_program", "keys_program", "pack_program"]
 
 
@@ -133,18 +134,35 @@ def occupancy_crops(row, col, origin, active, crop: int):
 
 
 def zones_stage(key, init, params, terrain, kernel, coverage, obs_sigma, t0, radius, kind,
-                active, n_live, *, cfg: ForecastConfig, n_slices: int) -> Forecast:
+                active, n_live, near=None, *, cfg: ForecastConfig,
+                n_slices: int) -> Forecast:
     """Stages 1–4 (simulate → zones) on slices ``0 .. n_live - 1`` (traced int32; the
-    rest empty); ``table`` and ``exact`` are ``None``."""
+    rest empty); ``table`` and ``exact`` are ``None``.
+
+    ``near = (x [P], y [P], t [P], valid [P])``: timed points (km, h) of the only
+    question the zones will answer, "is a valid point within R_max of a zone at its
+    time?" (the replanning driver's collision check). Then only the (threat, slice)
+    pairs that a valid point could be within R_max of are diffused and thresholded
+    (:func:`near_pairs`); the others stay empty. Each computed pair is the one the full
+    forecast computes, so the answer at those points is the full forecast's.
+    """
     h, w = terrain.heights.shape
     crop = int(min(cfg.crop_cells, h, w))
     reach = (kernel.shape[-1] - 1) // 2
     tracks = simulate(key, init, params, terrain, t0, n_slices, cfg.particles, obs_sigma,
                       active, n_live)
     row, col, origin, fits = crop_origins(tracks, terrain, crop, reach)
-    occ, prob, zones, tau = _live_zones(row, col, origin, active, kernel, coverage, n_live,
-                                        crop=crop, normalize=cfg.normalize_kernel)
     times = t0 + jnp.arange(n_slices, dtype=jnp.float32) * params.dt[0]
+    if near is None:
+        occ, prob, zones, tau = _live_zones(row, col, origin, active, kernel, coverage,
+                                            n_live, crop=crop, normalize=cfg.normalize_kernel)
+    else:
+        live = jnp.arange(n_slices) < jnp.asarray(n_live, jnp.int32)
+        need = near_pairs(row, col, origin, active, radius, times, terrain, near,
+                          crop=crop, reach=reach,
+                          direct=kernel.shape[-1] ** 2 <= DIRECT_TAPS) & live[None, :]
+        occ, prob, zones, tau = _pair_zones(row, col, origin, active, kernel, coverage, need,
+                                            crop=crop, normalize=cfg.normalize_kernel)
     return Forecast(times, origin, occ, prob, zones, tau, fits, None, None, tracks, radius,
                     kind, active, terrain.x_min, terrain.y_min, terrain.cell_km)
 
@@ -191,6 +209,94 @@ def _live_zones(row, col, origin, active, kernel, coverage, n_live, *, crop: int
     init = (z, z, jnp.zeros((k, sp, crop, crop), bool), jnp.zeros((k, sp), f32))
     out = lax.fori_loop(0, (n_live + q - 1) // q, body, init)
     return tuple(a[:, :s] for a in out) if pad else out
+
+
+def near_pairs(row, col, origin, active, radius, times, terrain: Terrain, near, *,
+               crop: int, reach: int, direct: bool = True):
+    """``[K, S]`` bool: the (threat, slice) pairs whose zone a valid point of ``near``
+    could be within R_max of, in :meth:`~uah_jax.threats.forecast.result.Forecast.
+    distance_at`'s reading (linear in time between the two slices around the point's
+    time).
+
+    A zone is a set of crop nodes with probability > 0 (:func:`~uah_jax.threats.zones.
+    no_fly_zones`), and diffusion spreads a particle's node over at most ``reach`` nodes
+    in each axis (a ``[2 reach + 1]^2`` kernel, applied directly), so the zone of a pair
+    lies in the box of its particles' nodes (as :func:`occupancy_crops` places them,
+    clipped to the crop) grown by ``reach`` and cut to the crop; an FFT diffusion
+    (``direct=False``: round-off may reach further) gets the whole crop. The distance
+    from a point to that box is a lower bound on its distance to the zone. A point is
+    *near* a threat when the bound is within R_max plus one cell (slack for float32
+    round-off) at any slice within two of its time; every slice within two of a near
+    point's time is then needed (the two it reads, and one either side so that a
+    differently rounded slice index cannot miss one). A point that is not near any
+    computed slice is farther than R_max from the threat's zones at its time, so an
+    empty zone there (distance +inf) gives the same answer: no conflict.
+    """
+    x, y, t, valid = (jnp.asarray(a) for a in near)
+    k, s, _ = row.shape
+    lr = jnp.clip(row - origin[..., 0:1], 0, crop - 1) + origin[..., 0:1]
+    lc = jnp.clip(col - origin[..., 1:2], 0, crop - 1) + origin[..., 1:2]
+    o_lo, o_hi = origin, origin + crop - 1  # [K, S, 2]
+    if direct:
+        r_lo = jnp.maximum(jnp.min(lr, axis=-1) - reach, o_lo[..., 0])
+        r_hi = jnp.minimum(jnp.max(lr, axis=-1) + reach, o_hi[..., 0])
+        c_lo = jnp.maximum(jnp.min(lc, axis=-1) - reach, o_lo[..., 1])
+        c_hi = jnp.minimum(jnp.max(lc, axis=-1) + reach, o_hi[..., 1])
+    else:
+        r_lo, r_hi, c_lo, c_hi = o_lo[..., 0], o_hi[..., 0], o_lo[..., 1], o_hi[..., 1]
+    cell = terrain.cell_km
+    f32 = jnp.float32
+    x0 = terrain.x_min + c_lo.astype(f32) * cell  # [K, S]
+    x1 = terrain.x_min + c_hi.astype(f32) * cell
+    y0 = terrain.y_min + r_lo.astype(f32) * cell
+    y1 = terrain.y_min + r_hi.astype(f32) * cell
+    px, py = x[None, None, :], y[None, None, :]
+    dx = jnp.maximum(jnp.maximum(x0[..., None] - px, px - x1[..., None]), 0.0)
+    dy = jnp.maximum(jnp.maximum(y0[..., None] - py, py - y1[..., None]), 0.0)
+    lb = jnp.sqrt(dx * dx + dy * dy)  # [K, S, P] km
+    if s > 1:
+        ts = (t - times[0]) / (times[1] - times[0])  # [P] fractional slice
+    else:
+        ts = jnp.zeros_like(t)
+    ts = jnp.clip(ts, 0.0, s - 1.0)
+    window = (jnp.abs(jnp.arange(s, dtype=f32)[:, None] - ts[None, :]) < 2.0) & valid[None, :]
+    close = (lb <= jnp.asarray(radius, f32)[:, None, None] + cell) & window[None]
+    near_kp = jnp.any(close, axis=1) & active[:, None]  # [K, P]
+    return jnp.any(near_kp[:, None, :] & window[None], axis=-1)  # [K, S]
+
+
+def _pair_zones(row, col, origin, active, kernel, coverage, need, *, crop: int,
+                normalize: bool):
+    """Stages 3–4 for the (threat, slice) pairs ``need [K, S]`` only, in groups of 32
+    pairs (as :func:`_live_zones` keeps 32 crops in cache), written into ``[K, S, C, C]``
+    results (the other pairs empty, ``tau = 0``). Each pair is processed as alone, with
+    its own slice's kernel."""
+    k, s, p = row.shape
+    g = 32
+    n_pairs = k * s
+    flat = need.reshape(-1)
+    n = jnp.sum(flat.astype(jnp.int32))
+    (idx,) = jnp.nonzero(flat, size=n_pairs + g, fill_value=n_pairs)
+    f32 = jnp.float32
+
+    def body(j, bufs):
+        occ_b, prob_b, zone_b, tau_b = bufs
+        f = lax.dynamic_slice_in_dim(idx, j * g, g)  # [G] flat pair indices
+        ok = f < n_pairs
+        f = jnp.where(ok, f, 0)
+        ki, si = f // s, f % s
+        r, cl, o = row[ki, si][:, None], col[ki, si][:, None], origin[ki, si][:, None]
+        occ = occupancy_crops(r, cl, o, active[ki] & ok, crop)  # [G, 1, C, C]
+        kr = kernel[si][:, None] if kernel.ndim == 3 else kernel
+        prob = diffuse(occ, kr, normalize=normalize)
+        zones, tau = no_fly_zones(prob, coverage, batch_size=g)
+        kd = jnp.where(ok, ki, k)  # out of range: dropped
+        put = lambda buf, a: buf.at[kd, si].set(a[:, 0], mode="drop")  # noqa: E731
+        return put(occ_b, occ), put(prob_b, prob), put(zone_b, zones), put(tau_b, tau)
+
+    z = jnp.zeros((k, s, crop, crop), f32)
+    init = (z, z, jnp.zeros((k, s, crop, crop), bool), jnp.zeros((k, s), f32))
+    return lax.fori_loop(0, (n + g - 1) // g, body, init)
 
 
 def _keys_stage(zones, origin, terrain, *, rows: int):
