@@ -5,6 +5,7 @@
     python benchmarks/bench_mission.py --quick              # a smoke run
     python benchmarks/bench_mission.py --battery --seeds 3  # the worlds that are not the paper's
     python benchmarks/bench_mission.py --confirm --seeds 10 # the warning rule, crossing threats
+    python benchmarks/bench_mission.py --many 10 100 1000   # many worlds at once (fly_many)
 
 Per map:
 
@@ -31,6 +32,13 @@ conflict) and 2 (the default: two checks in a row) on the same ``--seeds`` world
 replans, replans at the first control step, plan success and true exposure. Written to
 ``benchmarks/results/bench_confirm.json``.
 
+With ``--many N [N ...]``: :func:`uah_jax.mission.fly_many` flies ``"replan"`` in the first
+N worlds of ``world_keys(0, .)`` on each map after a warm-up run that compiles it:
+seconds per world, the peak resident memory of the run, replans and the success rates;
+beside it, ``fly`` one world at a time over the first ``--one-by-one`` worlds (default
+10) in the same process, so the ratio is measured side by side. Written to
+``benchmarks/results/bench_many.json``.
+
 Prints tables and writes ``benchmarks/results/bench_mission.json``.
 """
 
@@ -52,6 +60,75 @@ from uah_jax.study.timing import machine, timed, write_json
 RESULTS = os.path.join(os.path.dirname(__file__), "results", "bench_mission.json")
 WORLDS_RESULTS = os.path.join(os.path.dirname(__file__), "results", "bench_worlds.json")
 CONFIRM_RESULTS = os.path.join(os.path.dirname(__file__), "results", "bench_confirm.json")
+MANY_RESULTS = os.path.join(os.path.dirname(__file__), "results", "bench_many.json")
+
+
+def _peak_rss_reset() -> None:
+    """Resets the kernel's peak resident set of this process (Linux; else nothing)."""
+    try:
+        with open("/proc/self/clear_refs", "w") as f:
+            f.write("5")
+    except OSError:
+        pass
+
+
+def _peak_rss_mib() -> float:
+    """The peak resident set since the last reset, MiB (Linux ``VmHWM``; else NaN)."""
+    try:
+        with open("/proc/self/status") as f:
+            for line in f:
+                if line.startswith("VmHWM:"):
+                    return int(line.split()[1]) / 1024.0
+    except OSError:
+        pass
+    return float("nan")
+
+
+def many_rows(maps, sizes, one_by_one: int) -> dict:
+    """fly_many at each size against fly one world at a time (module docstring)."""
+    from uah_jax.mission import fly_many
+
+    out = {}
+    key = jax.random.key(0)
+    for name in maps:
+        sc = uah_jax.scenarios.get(name)
+        wk = world_keys(0, max(max(sizes), one_by_one))
+        fly_many(key, sc, wk[:2], max_steps=3)  # compiles the driver's programs
+        fly(key, sc, world_key=wk[0], max_steps=3)
+        rows = []
+        t = time.perf_counter()
+        singles = [fly(key, sc, world_key=wk[i]) for i in range(one_by_one)]
+        single_s = (time.perf_counter() - t) / max(one_by_one, 1)
+        for n in sizes:
+            _peak_rss_reset()
+            t = time.perf_counter()
+            r = fly_many(key, sc, wk[:n], progress=lambda st, mx, d, w, n=n, name=name: (
+                sys.stderr.write(f"\r{name} {n} worlds: step {st}/{mx}, {d}/{w} arrived"),
+                sys.stderr.flush()))
+            wall = time.perf_counter() - t
+            sys.stderr.write("\n")
+            same = all(r.time_h[i] == m.exposure["time_h"] and r.replans[i] == m.n_replans
+                       for i, m in enumerate(singles[:n]))
+            s = r.summary()
+            rows.append(dict(worlds=n, wall_s=wall, s_per_world=wall / n,
+                             peak_rss_mib=_peak_rss_mib(), compile_s=r.timings["compile"],
+                             forecast_s=r.timings["forecast"], solve_s=r.timings["solve"],
+                             check_s=r.timings["check"], replans=int(r.replans.sum()),
+                             arrived=s["arrived"], plans_ok=s["plans_ok"],
+                             exposure_min=s["exposure_min"], frac_exposed=s["frac_exposed"],
+                             same_as_fly=bool(same)))
+        out[name] = dict(fly_s_per_world=single_s, one_by_one=one_by_one, rows=rows)
+        print(f"== {name}: 'replan' in many worlds (fly_many), fly one by one "
+              f"{single_s:.2f} s per world (first {one_by_one}) ==")
+        print(f"{'worlds':>7}{'s/world':>9}{'vs fly':>8}{'peak RSS MiB':>14}{'replans':>9}"
+              f"{'arrived':>9}{'plans ok':>10}{'exposed':>9}{'= fly':>7}")
+        for x in rows:
+            print(f"{x['worlds']:>7d}{x['s_per_world']:>9.3f}"
+                  f"{single_s / x['s_per_world']:>7.1f}x{x['peak_rss_mib']:>14.0f}"
+                  f"{x['replans']:>9d}{x['arrived']:>9.0%}{x['plans_ok']:>10.0%}"
+                  f"{x['frac_exposed']:>9.0%}{str(x['same_as_fly']):>7}")
+        sys.stdout.flush()
+    return out
 
 
 def confirm_rows(seeds: int) -> dict:
@@ -161,7 +238,16 @@ def main(argv=None):
                     help="compare warn_confirm 1 and 2 on the crossing world instead")
     ap.add_argument("--dem", default=None,
                     help="a GeoTIFF for the battery's real-DEM island (e.g. the SPSO DEM)")
+    ap.add_argument("--many", type=int, nargs="+", default=None, metavar="N",
+                    help="fly_many over N worlds per map instead (e.g. 10 100 1000)")
+    ap.add_argument("--one-by-one", type=int, default=10, dest="one_by_one",
+                    help="worlds flown one at a time beside --many (default 10)")
     a = ap.parse_args(argv)
+    if a.many:
+        rows = many_rows(a.maps, a.many, a.one_by_one)
+        write_json(MANY_RESULTS, dict(machine=machine(), args=vars(a), maps=rows))
+        print(f"wrote {MANY_RESULTS}")
+        return
     if a.confirm:
         rows = confirm_rows(a.seeds)
         write_json(CONFIRM_RESULTS, dict(machine=machine(), args=vars(a), runs=rows))

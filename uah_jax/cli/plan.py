@@ -10,10 +10,12 @@ assessment of every plan and the mission's true exposure, and writes into ``--ou
 (default ``./uah_out/``): ``mission.json`` + ``mission.npz`` (the record, loadable with
 :meth:`uah_jax.Mission.load`), ``<name>_mission3d.png`` (Figs. 22/27),
 ``<name>_replanning.png`` (Figs. 21/26) and ``<name>_convergence.png`` (Figs. 23/28).
-With ``--worlds N`` (default 1; 0 skips it) it then compares the four strategies on
-the same true worlds (replanning strategies over N worlds, fixed plans over
-max(N, 1000)), prints their
-exposure and writes ``strategies.json`` and ``<name>_exposure.png``. Ctrl-C stops the
+With ``--worlds N`` (default 100; 0 skips it) it then flies the four strategies in the
+same N true worlds (:func:`uah_jax.mission.compare_worlds`), prints their success rates,
+means ± standard errors and paired tests (Wilcoxon signed-rank against ``static`` and
+``predict``, Holm-corrected), and writes ``strategies.json`` (every world's measures),
+``<name>_exposure.png`` and ``<name>_worlds.png``. ``--truth`` flies worlds the
+forecast gets wrong (``docs/model.md`` §7, "Worlds the forecast gets wrong"). Ctrl-C stops the
 flight and still writes a valid record of what was flown (exit status 130).
 
 Every forecast of the flight and of the comparison uses the same options: the driver's
@@ -62,11 +64,12 @@ from uah_jax.cli._common import (
 from uah_jax.geo import FORMATS, ExportRefused, export
 from uah_jax.mission import (
     STRATEGIES,
-    compare_strategies,
+    compare_worlds,
     default_forecast_options,
     fly,
     optim_planner,
     recommended_planner,
+    truth_of,
     world_keys,
 )
 
@@ -83,10 +86,14 @@ def add_parser(subparsers):
     p.add_argument("--strategy", default="replan",
                    help=f"one of {list(STRATEGIES)} (default: replan)")
     p.add_argument("--seed", type=int, default=0, help="seed of plans and world (default: 0)")
-    p.add_argument("--worlds", type=int, default=1,
-                   help="compare the four strategies over this many true worlds "
-                   "(the replanning ones; fixed plans over max(N, 1000)); 0: no comparison "
-                   "(default: 1, the mission's own world)")
+    p.add_argument("--worlds", type=int, default=100,
+                   help="then fly the four strategies in the same N true worlds "
+                   "(uah_jax.mission.compare_worlds) and print their success rates, means "
+                   "± standard errors and paired tests; 0: no comparison (default: 100)")
+    p.add_argument("--truth", default=None,
+                   help="how the true threats move: 'model' (as the forecast assumes, "
+                   "default), 'faster', 'persistent', 'pursuit' (worlds the forecast gets "
+                   "wrong), or KEY=VALUE[,KEY=VALUE] of speed_factor, turn_factor, pursue")
     add_out_option(p, "uah_out")
     p.add_argument("--export", default=None, metavar="FILE",
                    help="also write the route flown as a mission file, by its suffix: "
@@ -104,6 +111,31 @@ def add_parser(subparsers):
     add_forecast_option(p)
     add_export_options(p)
     return p
+
+
+def _world_progress(strategy, step, max_steps, done, n):
+    sys.stderr.write(f"\r{strategy:>13}: step {step:4d}/{max_steps}, {done:5d}/{n} worlds "
+                     "arrived")
+    sys.stderr.flush()
+
+
+def _truth(text: str | None):
+    """``--truth``: a preset name or ``KEY=VALUE[,KEY=VALUE]`` (checked)."""
+    if text is None:
+        return None
+    spec = text
+    if "=" in text:
+        spec = {}
+        for part in text.split(","):
+            k, sep, v = part.partition("=")
+            try:
+                spec[k.strip()] = float(v)
+            except ValueError:
+                raise CliError(f"--truth {text!r}: {part!r} is not KEY=NUMBER") from None
+    try:
+        return truth_of(spec)
+    except (TypeError, ValueError) as e:
+        raise CliError(f"--truth {text!r}: {one_line(e)}") from None
 
 
 def _progress(step, t, n_replans):
@@ -132,6 +164,7 @@ def run(args) -> int:
                         ("--max-iter", args.max_iter, 1)):
         if v < lo:
             raise CliError(f"{flag} must be >= {lo} (got {v})")
+    truth = _truth(args.truth)
     fopts = forecast_options(args.forecast,
                              {**default_forecast_options(), "particles": args.particles})
     xopts = export_options(args)
@@ -152,6 +185,8 @@ def run(args) -> int:
     fly_options = dict(n_waypoints=args.n_waypoints, forecast_options=fopts)
     key = jax.random.key(args.seed)
     wk = world_keys(args.seed, max(args.worlds, 1))[0]
+    if truth is not None:
+        fly_options["truth"] = truth
     t0 = time.perf_counter()
     # Ctrl-C: Python drops a KeyboardInterrupt raised while a finaliser runs (JAX frees
     # arrays all the time), so the handler also sets a flag that the progress callback
@@ -219,27 +254,29 @@ def run(args) -> int:
         except OSError as e:
             raise CliError(f"cannot write the pictures to {out!r}: {e.strerror or e}") from None
         if args.worlds > 0:
-            sys.stderr.write("comparing the strategies ...\n")
-            cmp = compare_strategies(
-                key, scenario, worlds=args.worlds, fixed_worlds=max(args.worlds, 1000),
-                seed=args.seed, planner=planner, flown={args.strategy: mission},
-                **fly_options,
-                progress=lambda s, i, n: (sys.stderr.write(f"\r{s}: world {i}/{n}"),
-                                          sys.stderr.flush()))
+            sys.stderr.write(f"comparing the strategies over {args.worlds} worlds ...\n")
+            t1 = time.perf_counter()
+            cmp = compare_worlds(key, scenario, world_keys(args.seed, args.worlds),
+                                 planner=planner, progress=_world_progress, **fly_options)
             sys.stderr.write("\n")
-            print(format_comparison(cmp))
+            print(f"the four strategies in the same {args.worlds} true worlds "
+                  f"({time.perf_counter() - t1:.0f} s):")
+            print(format_comparison(cmp.means()))
+            print()
+            print(cmp.paired.table())
             path = os.path.join(out, "strategies.json")
-            atomic_write(path, json.dumps(cmp, indent=1))
+            atomic_write(path, json.dumps(cmp.to_dict(), indent=1, allow_nan=False))
             print(f"wrote {path}")
-            from uah_jax.plot.mission import plot_exposure
+            from uah_jax.plot.mission import plot_exposure, plot_paired
             from uah_jax.plot.style import pyplot, save_figure
 
-            fig = plot_exposure(cmp, title=scenario.name)
-            try:
-                png = os.path.join(out, f"{scenario.name}_exposure.png")
-                print(f"wrote {save_figure(fig, png)}")
-            finally:
-                pyplot().close(fig)
+            for name, fig in (("exposure", plot_exposure(cmp.means(), title=scenario.name)),
+                              ("worlds", plot_paired(cmp, title=scenario.name))):
+                try:
+                    png = os.path.join(out, f"{scenario.name}_{name}.png")
+                    print(f"wrote {save_figure(fig, png)}")
+                finally:
+                    pyplot().close(fig)
     except KeyboardInterrupt:
         sys.stderr.write("\ninterrupted; the mission record is complete up to here\n")
         return 130

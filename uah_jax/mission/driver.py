@@ -49,6 +49,7 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
+import functools
 import math
 import signal
 import threading
@@ -74,7 +75,7 @@ from uah_jax.optim.registry import ALGORITHMS
 from uah_jax.plan import assess
 from uah_jax.plan.planner import plan_path
 from uah_jax.scenario import Scenario
-from uah_jax.threats.motion import ThreatState, initial_states
+from uah_jax.threats.motion import ThreatState
 from uah_jax.threats.picture import PictureView, ThreatPicture, threat_picture
 from uah_jax.threats.polygons import PolygonField, zone_edges
 
@@ -119,11 +120,15 @@ class Planner:
             ``"plan_path"``).
         options: its options (JSON-able).
         fn: ``fn(key, problem) -> PlanOutcome``.
+        many: ``many(keys [B], problems [B]) -> PlanOutcome [B]``, the same planner over a
+            batch of problems (a stacked :class:`~uah_jax.Problem`), or ``None``:
+            :func:`~uah_jax.mission.fly_many` then solves a step's replans one by one.
     """
 
     algo: str
     options: dict
     fn: Callable
+    many: Callable | None = None
 
     def __call__(self, key, problem) -> PlanOutcome:
         return self.fn(key, problem)
@@ -148,7 +153,10 @@ def optim_planner(algo: str = "cts-abc-anchored", *, objective=path_objective,
         r = solve(algo, key, objective, problem.lower, problem.upper, data=problem, **options)
         return PlanOutcome(r.best_x, r.history, r.converged_at, r.n_evals)
 
-    return Planner(algo, dict(options), run)
+    opts = _frozen(options)
+    return Planner(algo, dict(options), run,
+                   lambda keys, problems: _solve_many(keys, problems, algo=algo,
+                                                      objective=objective, options=opts))
 
 
 def recommended_planner(**options) -> Planner:
@@ -163,7 +171,36 @@ def recommended_planner(**options) -> Planner:
         r = plan_path(key, problem, **options)
         return PlanOutcome(r.E, r.history, converged_at(r.history), r.n_evals)
 
-    return Planner("plan_path", dict(options), run)
+    opts = _frozen(options)
+    return Planner("plan_path", dict(options), run,
+                   lambda keys, problems: _plan_many(keys, problems, options=opts))
+
+
+def _frozen(options: dict) -> tuple:
+    """Options as a hashable static argument (values that are lists become tuples)."""
+    return tuple(sorted((k, tuple(v) if isinstance(v, list) else v)
+                        for k, v in options.items()))
+
+
+@functools.partial(jax.jit, static_argnames=("options",))
+def _plan_many(keys, problems, *, options):
+    """:func:`uah_jax.plan_path` over a batch of problems (one compiled program per
+    batch size and options)."""
+    def one(k, p):
+        r = plan_path(k, p, **dict(options))
+        return PlanOutcome(r.E, r.history, converged_at(r.history), r.n_evals)
+
+    return jax.vmap(one)(keys, problems)
+
+
+@functools.partial(jax.jit, static_argnames=("algo", "objective", "options"))
+def _solve_many(keys, problems, *, algo, objective, options):
+    """:func:`uah_jax.optim.solve` over a batch of problems."""
+    def one(k, p):
+        r = solve(algo, k, objective, p.lower, p.upper, data=p, **dict(options))
+        return PlanOutcome(r.best_x, r.history, r.converged_at, r.n_evals)
+
+    return jax.vmap(one)(keys, problems)
 
 
 def default_forecast_options() -> dict:
@@ -238,6 +275,7 @@ class FlightConfig:
     horizon_h: float
     dt_h: float
     defaults: WorldDefaults
+    truth: Any = None
 
     @property
     def control_h(self) -> float:
@@ -350,7 +388,22 @@ class Flight:
              warning=None, old_margin=None, old_path: Polyline | None = None):
         """Plan ``index`` from ``start`` at ``t`` against ``view`` completed for planning:
         ``(record, polyline, view)``."""
-        cfg, sc, k_plan = self.config, self.scenario, jax.random.split(key)[0]
+        view, problem = self.plan_problem(view, start, t, tm)
+        with tm("solve") as sec:
+            out = self.planner(self.plan_key(key, index), problem)
+            E = np.asarray(jax.block_until_ready(out.E))
+        return self.plan_record(problem, out, E, sec.run_s, view, index, start, t, tm,
+                                warning=warning, old_margin=old_margin, old_path=old_path)
+
+    def plan_key(self, key, index: int):
+        """The key of plan ``index`` (the pre-plan is 0): ``fold_in`` of the helicopter
+        key's first half."""
+        return jax.random.fold_in(jax.random.split(key)[0], index)
+
+    def plan_problem(self, view: PictureView, start, t: float, tm: _Timers):
+        """``(view, problem)``: ``view`` completed for planning and the
+        :class:`~uah_jax.Problem` of a plan from ``start`` at ``t`` against it."""
+        cfg, sc = self.config, self.scenario
         with tm("forecast"):
             view = self.picture.complete(view)
         with tm("table"):
@@ -358,10 +411,14 @@ class Flight:
         problem = make_problem(sc, field=view.field, n_waypoints=cfg.n_waypoints,
                                segment_samples=cfg.segment_samples, t0=t, start=start,
                                planes=self.planes)
-        with tm("solve") as sec:
-            out = self.planner(jax.random.fold_in(k_plan, index), problem)
-            E = np.asarray(jax.block_until_ready(out.E))
-        solve_s = sec.run_s  # the optimisation time, without compilation
+        return view, problem
+
+    def plan_record(self, problem, out: PlanOutcome, E, solve_s: float, view: PictureView,
+                    index: int, start, t: float, tm: _Timers, *, warning=None,
+                    old_margin=None, old_path: Polyline | None = None):
+        """The planner's outcome ``out`` (plan ``E``, solved in ``solve_s`` s, without
+        compilation) assessed, compared with the rest of the previous plan and recorded:
+        ``(record, polyline, view)``."""
         t1 = time.perf_counter()
         a = jax.device_get(_assess(problem, jnp.asarray(E)))
         n_slots = len(self.picture.radius)
@@ -402,13 +459,19 @@ class Flight:
         adv = self.scenario.uah.speed_kmh * cfg.control_h
         prev = true = state.true
         m = state.m
+        v = self.scenario.uah.speed_kmh
         with tm("world"):
-            for _ in range(cfg.control_slices):
+            for i in range(cfg.control_slices):
+                uah = None
+                if cfg.truth is not None and cfg.truth.pursue > 0:
+                    # a pursuing threat heads for the UAH where it is at the slice's start
+                    s = min(state.s_on + i * v * cfg.dt_h, state.path.length)
+                    uah = state.path.at(s)[:2]
                 true = _world.world_step(state.world_key, m, true, wp, terrain,
-                                         jnp.asarray(m, jnp.float32) * wp.dt[0])
+                                         jnp.asarray(m, jnp.float32) * wp.dt[0],
+                                         truth=cfg.truth, uah_xy=uah)
                 m += 1
         state = state._replace(step=state.step + 1, m=m, true=true)
-        v = self.scenario.uah.speed_kmh
         arrive = adv >= remaining  # arrives at T inside this step
         s_end = state.path.length if arrive else state.s_on + adv
         s_fl, flown = state.path.samples(state.s_on, s_end, cfg.track_step_km)
@@ -441,23 +504,37 @@ class Flight:
             if cfg.lookahead_h is not None:
                 need = min(need, cfg.lookahead_h + (cfg.predict_every - 1) * cfg.control_h)
             k_fc = jax.random.split(key)[1]
+            # Refreshed every step, the picture answers one question before the next
+            # refresh: is a point of the rest of the plan within R_max of a zone? So
+            # only the zones near those points are computed (ThreatPicture.observe's
+            # `near`); a replan completes the picture first (Flight.advance).
+            near = self.check_points(state) if cfg.predict_every == 1 else None
             with tm("forecast"):
                 view = self.picture.observe(jax.random.fold_in(k_fc, state.step), state.t,
-                                            obs, cfg.obs_sigma_km, live_h=need + 2 * cfg.dt_h)
+                                            obs, cfg.obs_sigma_km, live_h=need + 2 * cfg.dt_h,
+                                            near=near)
             state = state._replace(view=view)
         return state, obs
+
+    def check_points(self, state: FlightState):
+        """``(points [P, 3], times [P] h, valid [P])``: the points of the rest of the
+        plan the warning check reads, timed at the UAH's speed, and those within the
+        look-ahead."""
+        cfg, path = self.config, state.path
+        n_check = 8 * (cfg.n_waypoints + 1) + 1
+        s = state.s_on + (path.length - state.s_on) * np.linspace(0.0, 1.0, n_check)
+        q = path.at(s)
+        tq = state.t + (s - state.s_on) / self.scenario.uah.speed_kmh
+        valid = (np.ones(n_check, bool) if cfg.lookahead_h is None
+                 else tq <= state.t + cfg.lookahead_h)
+        return q, tq, valid
 
     def check(self, state: FlightState, tm: _Timers):
         """The warning check on the rest of the plan: ``(hits [K + Z] bool, margin
         [K + Z] km)`` (``docs/model.md`` §7)."""
-        cfg, path = self.config, state.path
-        n_check = 8 * (cfg.n_waypoints + 1) + 1
+        cfg = self.config
         with tm("check"):
-            s = state.s_on + (path.length - state.s_on) * np.linspace(0.0, 1.0, n_check)
-            q = path.at(s)
-            tq = state.t + (s - state.s_on) / self.scenario.uah.speed_kmh
-            valid = (np.ones(n_check, bool) if cfg.lookahead_h is None
-                     else tq <= state.t + cfg.lookahead_h)
+            q, tq, valid = self.check_points(state)
             m_new = self.picture.margins(state.view, q, tq)
             conflict = (m_new <= 0.0) & valid[None, :]
             if cfg.warn == "new" and np.any(conflict):
@@ -472,7 +549,7 @@ class Flight:
     def init(self, key, world_key) -> tuple[FlightState, FlightInfo]:
         """The first observation (the scenario's threats at ``t = 0``) and the pre-plan."""
         tm = _Timers(self.clock)
-        true = initial_states(self.scenario)
+        true = _world.true_initial_states(self.scenario, self.config.truth)
         k_fc = jax.random.split(key)[1]
         with tm("forecast"):
             view = self.picture.observe(jax.random.fold_in(k_fc, 0), 0.0, true, 0.0)
@@ -486,27 +563,53 @@ class Flight:
     def step(self, key, state: FlightState) -> tuple[FlightState, FlightInfo]:
         """One control step: fly, observe, check, replan on a warning."""
         tm = _Timers(self.clock)
+        state, info, marg = self.advance(key, state, tm)
+        if marg is not None:
+            pos = info.position
+            rec, path, view = self.plan(key, state.view, state.n_plans, pos, state.t, tm,
+                                        warning=pos, old_margin=marg, old_path=state.path)
+            state, info = self.replanned(state, info, rec, path, view)
+        return state, info._replace(timings=tm.s)
+
+    def advance(self, key, state: FlightState, tm: _Timers):
+        """A control step up to its replan: fly, observe, check. ``(state, info,
+        margin)``: ``margin`` (``[K + Z]`` km, the rest of the plan's margins) when a
+        warning calls for a replan from ``info.position`` at ``state.t``, else ``None``
+        (:meth:`step` then plans, and :meth:`replanned` takes the new plan)."""
         state, info = self.fly_step(state, tm)
         if state.done:
-            return state, info
+            return state, info, None
         view0 = state.view
         state, obs = self.observe(key, state, tm)
         ok = self.picture.health(state.view) if state.view is not view0 else (True, True)
-        info = info._replace(observed_xy=_xy(obs))
-        if self._may_replan(state):
-            hits, marg, streak = self.check(state, tm)
-            state = state._replace(streak=streak)
-            pos = info.position
-            left = _left_km(self.scenario, pos)
-            if np.any(hits) and left > 2.0 * self._step_km:
-                rec, path, view = self.plan(key, state.view, state.n_plans, pos, state.t, tm,
-                                            warning=pos, old_margin=marg, old_path=state.path)
-                state = state._replace(path=path, s_on=0.0, view=view, plan_view=view,
-                                       n_plans=state.n_plans + 1,
-                                       streak=np.zeros_like(streak))
-                ok = tuple(a and b for a, b in zip(ok, self.picture.health(view)))
-                info = info._replace(plan=rec)
-        return state, info._replace(timings=tm.s, forecast_ok=ok)
+        info = info._replace(observed_xy=_xy(obs), forecast_ok=ok)
+        if not self._may_replan(state):
+            return state, info, None
+        hits, marg, streak = self.check(state, tm)
+        state = state._replace(streak=streak)
+        if np.any(hits) and _left_km(self.scenario, info.position) > 2.0 * self._step_km:
+            if state.view.pending is not None:
+                # The picture computed only the zones near the rest of the plan; the
+                # replan needs all of them, and its record the rest of the plan's
+                # margin to each (the same numbers the whole picture gives there).
+                with tm("forecast"):
+                    state = state._replace(view=self.picture.complete(state.view))
+                with tm("check"):
+                    q, tq, valid = self.check_points(state)
+                    m = self.picture.margins(state.view, q, tq)
+                    marg = np.min(np.where(valid[None, :], m, np.inf), axis=1)
+            return state, info, marg
+        return state, info, None
+
+    def replanned(self, state: FlightState, info: FlightInfo, rec: PlanRecord,
+                  path: Polyline, view: PictureView) -> tuple[FlightState, FlightInfo]:
+        """The state and info of a step after its replan (``rec``, its polyline and the
+        view it was made against)."""
+        state = state._replace(path=path, s_on=0.0, view=view, plan_view=view,
+                               n_plans=state.n_plans + 1,
+                               streak=np.zeros_like(np.asarray(state.streak)))
+        ok = tuple(a and b for a, b in zip(info.forecast_ok, self.picture.health(view)))
+        return state, info._replace(plan=rec, forecast_ok=ok)
 
     # -- helpers ----------------------------------------------------------------------
     @property
@@ -537,6 +640,7 @@ class Flight:
                     forecast_options=c.forecast_options, horizon_h=c.horizon_h,
                     dt_h=c.dt_h, planes=self.planes,
                     defaults=c.defaults.to_dict(),
+                    truth=None if c.truth is None else c.truth._asdict(),
                     planner=getattr(p, "algo", getattr(p, "__name__", "custom")),
                     planner_options=getattr(p, "options", {}))
 
@@ -547,7 +651,8 @@ def flight(scenario: Scenario, *, strategy: str = "replan", planner: Callable | 
            lookahead_h: float | None = None, warn: str = "new",
            warn_tol_km: float | None = None, warn_confirm: int = 2,
            track_step_km: float | None = None, max_steps: int | None = None,
-           max_replans: int | None = None, forecast_options: dict | None = None) -> Flight:
+           max_replans: int | None = None, forecast_options: dict | None = None,
+           truth=None) -> Flight:
     """The :class:`Flight` of one mission (arguments as :func:`fly`), validated."""
     check_choice("strategy", strategy, STRATEGIES)
     if not isinstance(scenario, Scenario):
@@ -567,6 +672,8 @@ def flight(scenario: Scenario, *, strategy: str = "replan", planner: Callable | 
     check_choice("warn", warn, WARNINGS)
     warn_confirm = check_int("warn_confirm", warn_confirm, 1)
     max_replans = check_optional_int("max_replans", max_replans, 0)
+    truth = _world.truth_of(truth)
+    truth = None if truth == _world.Truth() else truth  # the model: today's programs
     if not scenario.threats:
         raise ValueError("`scenario` has no threats (nothing to fly against)")
     fopts = default_forecast_options() if forecast_options is None else dict(forecast_options)
@@ -589,9 +696,9 @@ def flight(scenario: Scenario, *, strategy: str = "replan", planner: Callable | 
     config = FlightConfig(strategy, n_waypoints, d.segment_samples, control_slices,
                           predict_every, d.obs_sigma_km, lookahead_h, warn, d.warn_tol_km,
                           warn_confirm, d.track_step_km, max_steps, max_replans, recorded,
-                          picture.horizon_h, dt, d)
+                          picture.horizon_h, dt, d, truth)
     wparams = _world.world_params(scenario, dt_h=dt, t_total=picture.horizon_h,
-                                  speed_model=picture.speed_model)
+                                  speed_model=picture.speed_model, truth=truth)
     planner = planner if planner is not None else recommended_planner()
     return Flight(scenario, config, picture, planner, wparams)
 
@@ -603,7 +710,8 @@ def fly(key, scenario: Scenario, *, strategy: str = "replan", world_key=None,
         warn: str = "new", warn_tol_km: float | None = None, warn_confirm: int = 2,
         track_step_km: float | None = None, max_steps: int | None = None,
         max_replans: int | None = None,
-        forecast_options: dict | None = None, progress: Callable | None = None) -> Mission:
+        forecast_options: dict | None = None, truth=None,
+        progress: Callable | None = None) -> Mission:
     """Flies one mission (see the module docstring for the loop).
 
     Args:
@@ -645,6 +753,11 @@ def fly(key, scenario: Scenario, *, strategy: str = "replan", world_key=None,
         max_replans: stop replanning after this many (``None``: no limit).
         forecast_options: options of :func:`uah_jax.forecast` (default
             :func:`default_forecast_options`); the horizon is fixed by the driver.
+        truth: how the true threats move (``docs/model.md`` §7, "Worlds the forecast
+            gets wrong"): ``None`` or ``"model"``: as the forecast assumes; a name of
+            :data:`~uah_jax.mission.world.TRUTHS` (``"faster"``, ``"persistent"``,
+            ``"pursuit"``), a dict of :class:`~uah_jax.mission.world.Truth` fields or a
+            ``Truth``: worlds the forecast gets wrong.
         progress: called as ``progress(step, t_h, n_replans)`` after every control step.
 
     Returns:
@@ -666,7 +779,7 @@ def fly(key, scenario: Scenario, *, strategy: str = "replan", world_key=None,
                 lookahead_h=lookahead_h, warn=warn, warn_tol_km=warn_tol_km,
                 warn_confirm=warn_confirm, track_step_km=track_step_km,
                 max_steps=max_steps, max_replans=max_replans,
-                forecast_options=forecast_options)
+                forecast_options=forecast_options, truth=truth)
     world_key = jax.random.fold_in(key, 0x5EED) if world_key is None else world_key
     t_start = time.perf_counter()
     infos, status = [], "step-limit"

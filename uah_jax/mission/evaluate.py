@@ -24,7 +24,6 @@ from uah_jax.mission._exposure import exposure
 from uah_jax.mission.driver import STRATEGIES, fly, polyline
 from uah_jax.scenario import Scenario
 from uah_jax.threats.forecast.inputs import default_horizon
-from uah_jax.threats.motion import initial_states
 from uah_jax.threats.polygons import polygon_field
 from uah_jax.threats.slots import threat_slots
 
@@ -46,7 +45,7 @@ def _batched_exposure(times, points, threat_xy, radius, active, zones=None, subs
 
 def evaluate_plans(world_keys, scenario: Scenario, plans, *, control_slices: int = 1,
                    dt_h: float | None = None, speed_model: str = "recover",
-                   track_step_km: float | None = None) -> list[dict]:
+                   track_step_km: float | None = None, truth=None) -> list[dict]:
     """True exposure of fixed plans over many worlds (one vmapped program per plan).
 
     Args:
@@ -58,6 +57,8 @@ def evaluate_plans(world_keys, scenario: Scenario, plans, *, control_slices: int
             :func:`~uah_jax.mission.fly` (``None``: derived from the scenario,
             :func:`uah_jax.defaults_for`); the track is the path flown, sampled as a
             flight records it, and the true threats move linearly between control steps.
+        truth: how the true threats move, as in :func:`~uah_jax.mission.fly` (a
+            pursuing world depends on the plan flown: one realisation per plan then).
 
     Returns:
         One dict per plan of ``[B]`` NumPy arrays: ``time_h``, ``distance_km``, ``any``
@@ -70,8 +71,11 @@ def evaluate_plans(world_keys, scenario: Scenario, plans, *, control_slices: int
     v = scenario.uah.speed_kmh
     cdt = control_slices * dt_h
     horizon = default_horizon(scenario)
-    params = _world.world_params(scenario, dt_h=dt_h, t_total=horizon, speed_model=speed_model)
-    init = initial_states(scenario)
+    truth = _world.truth_of(truth)
+    truth = None if truth == _world.Truth() else truth
+    params = _world.world_params(scenario, dt_h=dt_h, t_total=horizon, speed_model=speed_model,
+                                 truth=truth)
+    init = _world.true_initial_states(scenario, truth)
     terrain = scenario.terrain_model()
     slots = threat_slots(scenario)
     zones = polygon_field(scenario) if scenario.zones else None
@@ -81,10 +85,16 @@ def evaluate_plans(world_keys, scenario: Scenario, plans, *, control_slices: int
     # horizon: step m of a world depends on m only, so a longer track starts with the
     # shorter one, and every plan of a scenario reuses one compiled program.
     n_steps = control_slices * max([int(math.ceil(horizon / cdt - 1e-9))] + steps)
-    xy = _world.world_tracks(world_keys, init, params, terrain,
-                             n_steps=n_steps)  # [B, K, n_steps + 1, 2]
+    chase = truth is not None and truth.pursue > 0
+    if not chase:
+        xy = _world.world_tracks(world_keys, init, params, terrain, n_steps=n_steps,
+                                 truth=truth)  # [B, K, n_steps + 1, 2]
     out = []
     for path, j in zip(paths, steps):
+        if chase:  # the threats head for the UAH where it is at each motion step
+            uah = path.at(np.minimum(np.arange(n_steps) * dt_h * v, path.length))[:, :2]
+            xy = _world.world_tracks(world_keys, init, params, terrain, n_steps=n_steps,
+                                     truth=truth, uah_xy=uah)
         t_arr = path.length / v
         ctimes = np.concatenate([np.arange(j) * cdt, [t_arr]])  # control steps
         times, pts = flown_track(path, v, cdt, step_km)
@@ -168,7 +178,8 @@ def compare_strategies(key, scenario: Scenario, *, worlds: int = 20,
             plan_s = _compute_s(m)
             e = evaluate_plans(wk[:fixed_worlds], scenario, [m.plans[0].waypoints],
                                control_slices=cs, dt_h=dt, speed_model=sm,
-                               track_step_km=m.options.get("track_step_km"))[0]
+                               track_step_km=m.options.get("track_step_km"),
+                               truth=fly_options.get("truth"))[0]
             res[strat] = dict(worlds=int(fixed_worlds),
                               mean_time_min=float(e["time_h"].mean() * 60),
                               mean_distance_km=float(e["distance_km"].mean()),

@@ -35,6 +35,7 @@ from uah_jax.plot.style import (
 )
 
 __all__ = ["plot_mission_3d", "plot_replanning", "plot_convergence", "plot_exposure",
+           "plot_paired",
            "mission_figures"]
 
 _PRE = "tab:red"
@@ -280,6 +281,59 @@ def plot_exposure(comparison, *, title=""):
     worlds = ", ".join(f"{s}: {comparison[s]['worlds']}" for s in names)
     fig.suptitle((title + "  " if title else "") + f"worlds per strategy: {worlds}",
                  fontsize=9)
+    return fig
+
+
+def plot_paired(comparison, *, title="", metrics=("exposure_min", "length_km")):
+    """Every world's measure per strategy, with the mean and its 95 % interval.
+
+    The strategies flew the same worlds (:func:`uah_jax.mission.compare_worlds`), so a
+    line joins each world's values across the strategies (faint): a strategy that is
+    better in every world shows as lines that all fall towards it, which the means alone
+    do not show.
+
+    Args:
+        comparison: a :class:`~uah_jax.mission.WorldComparison`, or ``{strategy:
+            ManyMissions}``.
+        title: figure title.
+        metrics: measures of :meth:`~uah_jax.mission.ManyMissions.per_world` to draw.
+
+    Returns:
+        The ``Figure``.
+    """
+    plt = pyplot()
+    results = getattr(comparison, "results", comparison)
+    names = list(results)
+    pw = {s: results[s].per_world() for s in names}
+    labels = {"exposure_min": "true exposure (min within R_max)",
+              "exposure_km": "true exposure (km within R_max)", "length_km": "length flown (km)",
+              "replans": "replans", "compute_s": "planning compute (s)"}
+    fig, axes = plt.subplots(1, len(metrics), figsize=(5.2 * len(metrics), 3.8),
+                             constrained_layout=True, squeeze=False)
+    cols = ["tab:gray", "tab:blue", "tab:red", "tab:green"]
+    xs = np.arange(len(names), dtype=float)
+    rng = np.random.default_rng(0)  # a fixed jitter: the same picture every time
+    for ax, metric in zip(axes[0], metrics):
+        vals = np.stack([pw[s][metric] for s in names])  # [S, W]
+        n = vals.shape[1]
+        jit = rng.uniform(-0.12, 0.12, n)
+        if n <= 400:
+            ax.plot(xs[:, None] + jit[None, :], vals, color="0.6", lw=0.3, alpha=0.4,
+                    zorder=1)
+        for i in range(len(names)):
+            ax.scatter(xs[i] + jit, vals[i], s=4, color=cols[i % len(cols)], alpha=0.5,
+                       zorder=2, linewidths=0)
+            m = float(np.mean(vals[i]))
+            se = float(np.std(vals[i], ddof=1) / np.sqrt(n)) if n > 1 else 0.0
+            ax.errorbar(xs[i] + 0.3, m, yerr=1.96 * se, fmt="o", color="k", ms=4,
+                        capsize=3, zorder=3)
+            ax.annotate(f"{m:.3g}", (xs[i] + 0.36, m), fontsize=7, va="center")
+        ax.set_xticks(xs, names, fontsize=8, rotation=15)
+        ax.set_title(labels.get(metric, metric), fontsize=9)
+        ax.set_xlim(-0.5, len(names) - 0.2)
+    fig.suptitle((title + "  " if title else "")
+                 + f"{vals.shape[1]} worlds, the same for every strategy (dots: worlds; "
+                 "black: mean ± 1.96 SE)", fontsize=9)
     return fig
 
 
