@@ -78,6 +78,12 @@ def test_near_forecast_answers_the_check_as_the_full_one(prepared, seed):
     np.testing.assert_array_equal(zl[done], zf[done])
     np.testing.assert_array_equal(np.asarray(lazy.tau)[done], np.asarray(full.tau)[done])
     np.testing.assert_array_equal(np.asarray(lazy.fits), np.asarray(full.fits))
+    # the forecast's own distances of the points: distance_at's wherever it is near
+    nd = np.asarray(lazy.near_distance)
+    np.testing.assert_array_equal(nd - radius <= 0, conflict)
+    close = np.isfinite(nd)
+    np.testing.assert_allclose(nd[close], d_full[close], rtol=1e-6, atol=1e-6)
+    assert np.all(d_full[~close] > radius.repeat(len(t), 1)[~close])
 
 
 def test_every_pair_within_reach_is_computed(prepared):
@@ -121,3 +127,26 @@ def test_far_points_compute_nothing(prepared):
     some = refresh_zones(KEY, prepared, 0.1, initial_states(SC), live_h=0.05,
                          near=(q2, t2, np.array([True])))
     assert np.asarray(some.zone_crop)[0].any()  # the gun's own position
+
+
+def test_picture_near_margins_are_the_margins_where_they_matter():
+    """``ThreatPicture.near_margins`` of a view made for some points against
+    ``margins`` of the same points (threats, then the scenario's polygon zones)."""
+    from uah_jax.scenario import NoFlyZone
+    from uah_jax.threats.picture import threat_picture
+
+    ring = ((25.0, 25.0), (35.0, 25.0), (35.0, 35.0), (25.0, 35.0), (25.0, 25.0))
+    sc = SC.replace(zones=(NoFlyZone(((ring,),)),))
+    pic = threat_picture(sc, forecast_options=OPTS, horizon_h=HORIZON)
+    q, t = _points(60, 3)
+    valid = np.ones(len(t), bool)
+    view = pic.observe(KEY, 0.1, initial_states(sc), 0.3, live_h=HORIZON,
+                       near=(q, t, valid))
+    full = pic.observe(KEY, 0.1, initial_states(sc), 0.3, live_h=HORIZON)
+    m_near = pic.near_margins(view)
+    m = pic.margins(full, q, t)
+    assert m_near.shape == m.shape == (len(SC.threats) + 1, len(t))
+    np.testing.assert_array_equal(m_near <= 0, m <= 0)
+    assert (m <= 0).sum() >= 5
+    np.testing.assert_array_equal(m_near[-1], m[-1])  # the polygon: exact everywhere
+    assert pic.near_margins(full) is None

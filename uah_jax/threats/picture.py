@@ -62,6 +62,8 @@ class PictureView(NamedTuple):
         static_xy: ``[K, 2]`` float32 observed positions (``"static"`` pictures).
         pending: ``(key, states, noise)`` of a forecast computed only up to ``live_h``
             (:meth:`ThreatPicture.for_planning` recomputes it whole), else ``None``.
+        near: ``(points, times, valid)`` the view was made for (``observe``'s
+            ``near``), else ``None``.
     """
 
     t: float
@@ -69,6 +71,7 @@ class PictureView(NamedTuple):
     field: Any = None
     static_xy: Any = None
     pending: Any = None
+    near: Any = None
 
 
 @jax.jit
@@ -86,6 +89,14 @@ def _forecast_margins(fc, zone_f, x, y, t):
     distances, :meth:`~uah_jax.threats.Forecast.distance_at`; no distance table) and the
     scenario's polygon zones (``zone_f``, or ``None``)."""
     m = fc.distance_at(x, y, t) - fc.radius[:, None]
+    if zone_f is not None:
+        m = jnp.concatenate([m, _field_margins(zone_f, x, y, t)], axis=0)
+    return m
+
+
+@jax.jit
+def _near_margins(near_distance, radius, zone_f, x, y, t):
+    m = near_distance - radius[:, None]
     if zone_f is not None:
         m = jnp.concatenate([m, _field_margins(zone_f, x, y, t)], axis=0)
     return m
@@ -169,7 +180,8 @@ class ThreatPicture:
                                live_h=live_h, near=near)
             jax.block_until_ready(fc.zone_crop)
             return PictureView(t, forecast=fc,
-                               pending=None if live_h is None else (key, states, noise))
+                               pending=None if live_h is None else (key, states, noise),
+                               near=near)
         xy = _xy(states).astype(np.float32)
         field = jax.block_until_ready(self._with_zones(static_field(self.scenario, positions=xy)))
         return PictureView(t, field=field, static_xy=xy)
@@ -236,6 +248,21 @@ class ThreatPicture:
         else:
             m = _field_margins(view.field, x, y, tq)
         return np.asarray(jax.device_get(m), np.float64)
+
+    def near_margins(self, view: PictureView) -> np.ndarray | None:
+        """``[K + Z, P]`` float64 km: the :meth:`margins` of the points a view was made
+        for (``observe(..., near=...)``), computed with the forecast, or ``None`` for
+        another view. Equal to ``margins(view, points, times)`` wherever that is <= 0;
+        +inf where a threat's zones are farther than R_max (``docs/model.md`` §7)."""
+        fc = view.forecast
+        if view.near is None or fc is None or fc.near_distance is None:
+            return None
+        q = np.asarray(view.near[0])
+        x, y = jnp.asarray(q[:, 0], jnp.float32), jnp.asarray(q[:, 1], jnp.float32)
+        return np.asarray(jax.device_get(_near_margins(fc.near_distance, fc.radius,
+                                                       self.zones, x, y,
+                                                       jnp.asarray(view.near[1],
+                                                                   jnp.float32))), np.float64)
 
     def zone_record(self, view: PictureView) -> tuple[np.ndarray, np.ndarray]:
         """``(times [S], discs [K, S, 3])`` of a view's zones for a plan's record: the

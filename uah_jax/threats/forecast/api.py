@@ -164,7 +164,8 @@ def refresh_zones(key, prepared: PreparedForecast, t0=0.0, states: ThreatState |
         valid = (jnp.ones(tq.shape, bool) if len(near) < 3
                  else jnp.asarray(near[2], bool))
         near = (pts[:, 0], pts[:, 1], tq, valid)
-    return _run_inputs(key, p, prepared.scenario, t0, table=False, live_h=live_h, near=near)
+    return _run_inputs(key, p, prepared.scenario, t0, table=False, live_h=live_h, near=near,
+                       grid=prepared.grid)
 
 
 def _run(key, scenario, t0, horizon_h, states, options, *, table: bool, live_h) -> Forecast:
@@ -173,9 +174,9 @@ def _run(key, scenario, t0, horizon_h, states, options, *, table: bool, live_h) 
 
 
 def _run_inputs(key, p: ForecastInputs, scenario, t0, *, table: bool, live_h,
-                stacklevel: int = 4, near=None) -> Forecast:
+                stacklevel: int = 4, near=None, grid=None) -> Forecast:
     cfg, fp, host = p.options
-    terrain = forecast_grid(scenario, host.grid_cell_km)
+    terrain = forecast_grid(scenario, host.grid_cell_km) if grid is None else grid
     h, w = terrain.heights.shape
     if p.kernel.shape[-1] > min(cfg.crop_cells, h, w):
         raise ValueError(f"`crop_cells` (={cfg.crop_cells}) must be >= the diffusion kernel's "

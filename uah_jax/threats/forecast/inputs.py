@@ -142,6 +142,10 @@ class PreparedForecast(NamedTuple):
         slots: the threat slots (padded to ``pad_to``).
         step_rows: per slot, the NumPy step parameters (``t_total`` set per observation).
         kernel: the per-slice diffusion kernels.
+        grid: the forecast's grid (:func:`forecast_grid`), or ``None`` (built per call).
+        step_params: ``step_rows`` stacked into one ``[K]``
+            :class:`~uah_jax.threats.motion.StepParams` of device arrays, or ``None``
+            (stacked per call).
     """
 
     scenario: Scenario
@@ -150,6 +154,8 @@ class PreparedForecast(NamedTuple):
     slots: object
     step_rows: tuple
     kernel: jnp.ndarray
+    grid: Terrain | None = None
+    step_params: StepParams | None = None
 
 
 def prepare_forecast(scenario: Scenario, horizon_h: float | None = None,
@@ -200,7 +206,11 @@ def prepare_forecast(scenario: Scenario, horizon_h: float | None = None,
     kernel = slice_kernels(gcell, fp.mu, fp.sigma, n_slices, host.dt_h, radius=r,
                            truncate=host.truncate, normalize=cfg.normalize_kernel,
                            growth=host.sigma_growth)
-    return PreparedForecast(scenario, opts, n_slices, slots, rows, kernel)
+    # Built once here rather than at every observation (the driver refreshes its
+    # picture at every control step of every world).
+    stacked = jax.tree.map(lambda *a: jnp.asarray(np.stack(a)), *rows)
+    return PreparedForecast(scenario, opts, n_slices, slots, rows, kernel,
+                            forecast_grid(scenario, opts.host.grid_cell_km), stacked)
 
 
 def forecast_inputs_at(prepared: PreparedForecast, t0=0.0,
@@ -219,7 +229,9 @@ def forecast_inputs_at(prepared: PreparedForecast, t0=0.0,
     if states is not None:
         init = _check_states(states, k_real, k, scenario)
     t_total = t0 + (n_slices - 1) * host.dt_h
-    params = jax.tree.map(lambda *a: jnp.asarray(np.stack(a)), *prepared.step_rows)
+    params = prepared.step_params
+    if params is None:
+        params = jax.tree.map(lambda *a: jnp.asarray(np.stack(a)), *prepared.step_rows)
     f32 = jnp.float32
     if is_tracer(fp.flat_deg):
         flat = jnp.asarray(fp.flat_deg, f32) * f32(math.pi / 180.0)

@@ -49,6 +49,10 @@ class Forecast(NamedTuple):
         radius, kind, active: ``[K]`` R_max km, type codes, slot in use.
         x_min, y_min, cell_km: the grid (node ``[i, j]`` is at
             ``(x_min + j cell_km, y_min + i cell_km)``).
+        near_distance: ``[K, P]`` km, for a forecast asked only about ``P`` timed points
+            (:func:`~uah_jax.threats.forecast.api.refresh_zones`'s ``near``): their
+            :meth:`distance_at` for the (threat, point) pairs that could be within R_max,
+            +inf for the others (no conflict); else ``None``.
     """
 
     times: jnp.ndarray
@@ -67,6 +71,7 @@ class Forecast(NamedTuple):
     x_min: jnp.ndarray
     y_min: jnp.ndarray
     cell_km: jnp.ndarray
+    near_distance: jnp.ndarray = None
 
     @property
     def grid_shape(self) -> tuple[int, int]:

@@ -143,8 +143,9 @@ def zones_stage(key, init, params, terrain, kernel, coverage, obs_sigma, t0, rad
     question the zones will answer, "is a valid point within R_max of a zone at its
     time?" (the replanning driver's collision check). Then only the (threat, slice)
     pairs that a valid point could be within R_max of are diffused and thresholded
-    (:func:`near_pairs`); the others stay empty. Each computed pair is the one the full
-    forecast computes, so the answer at those points is the full forecast's.
+    (:func:`near_pairs`); the others stay empty, and ``occupancy_crop`` and
+    ``prob_crop`` are ``None``. Each computed pair is the one the full forecast
+    computes, so the answer at those points is the full forecast's.
     """
     h, w = terrain.heights.shape
     crop = int(min(cfg.crop_cells, h, w))
@@ -158,13 +159,21 @@ def zones_stage(key, init, params, terrain, kernel, coverage, obs_sigma, t0, rad
                                             n_live, crop=crop, normalize=cfg.normalize_kernel)
     else:
         live = jnp.arange(n_slices) < jnp.asarray(n_live, jnp.int32)
-        need = near_pairs(row, col, origin, active, radius, times, terrain, near,
-                          crop=crop, reach=reach,
-                          direct=kernel.shape[-1] ** 2 <= DIRECT_TAPS) & live[None, :]
-        occ, prob, zones, tau = _pair_zones(row, col, origin, active, kernel, coverage, need,
-                                            crop=crop, normalize=cfg.normalize_kernel)
+        need, near_kp = near_pairs(row, col, origin, active, radius, times, terrain, near,
+                                   crop=crop, reach=reach,
+                                   direct=kernel.shape[-1] ** 2 <= DIRECT_TAPS)
+        need = need & live[None, :]
+        # Only the zones are kept: a picture for the check reads nothing else (and the
+        # [K, S, C, C] occupancy and probability buffers would cost more than the
+        # few pairs computed).
+        occ = prob = None
+        zones, tau = _pair_zones(row, col, origin, active, kernel, coverage, need,
+                                 crop=crop, normalize=cfg.normalize_kernel)
+        # ... and the check's distances themselves, for its near pairs only
+        near_d = _near_distance(zones, origin, active, times, terrain, near, near_kp)
     return Forecast(times, origin, occ, prob, zones, tau, fits, None, None, tracks, radius,
-                    kind, active, terrain.x_min, terrain.y_min, terrain.cell_km)
+                    kind, active, terrain.x_min, terrain.y_min, terrain.cell_km,
+                    None if near is None else near_d)
 
 
 def _live_zones(row, col, origin, active, kernel, coverage, n_live, *, crop: int,
@@ -213,10 +222,10 @@ def _live_zones(row, col, origin, active, kernel, coverage, n_live, *, crop: int
 
 def near_pairs(row, col, origin, active, radius, times, terrain: Terrain, near, *,
                crop: int, reach: int, direct: bool = True):
-    """``[K, S]`` bool: the (threat, slice) pairs whose zone a valid point of ``near``
-    could be within R_max of, in :meth:`~uah_jax.threats.forecast.result.Forecast.
-    distance_at`'s reading (linear in time between the two slices around the point's
-    time).
+    """``(need [K, S], near [K, P])`` bool: the (threat, slice) pairs whose zone a valid
+    point of ``near`` could be within R_max of, in :meth:`~uah_jax.threats.forecast.
+    result.Forecast.distance_at`'s reading (linear in time between the two slices around
+    the point's time), and the (threat, point) pairs that could be.
 
     A zone is a set of crop nodes with probability > 0 (:func:`~uah_jax.threats.zones.
     no_fly_zones`), and diffusion spreads a particle's node over at most ``reach`` nodes
@@ -262,17 +271,62 @@ def near_pairs(row, col, origin, active, radius, times, terrain: Terrain, near, 
     window = (jnp.abs(jnp.arange(s, dtype=f32)[:, None] - ts[None, :]) < 2.0) & valid[None, :]
     close = (lb <= jnp.asarray(radius, f32)[:, None, None] + cell) & window[None]
     near_kp = jnp.any(close, axis=1) & active[:, None]  # [K, P]
-    return jnp.any(near_kp[:, None, :] & window[None], axis=-1)  # [K, S]
+    return jnp.any(near_kp[:, None, :] & window[None], axis=-1), near_kp  # [K, S], [K, P]
+
+
+def _near_distance(zones, origin, active, times, terrain: Terrain, near, near_kp):
+    """``[K, P]`` km: :meth:`~uah_jax.threats.forecast.result.Forecast.distance_at` of
+    the ``near`` points for the (threat, point) pairs of ``near_kp`` (the same
+    arithmetic, pair by pair, in groups of 16), +inf for the others (farther than R_max
+    from that threat's zones: no conflict)."""
+    x, y, t, _ = (jnp.asarray(a) for a in near)
+    k, s, c, _ = zones.shape
+    n_pt = x.shape[0]
+    if s > 1:
+        ts = jnp.clip((t - times[0]) / (times[1] - times[0]), 0.0, s - 1.0)
+        s0 = jnp.clip(jnp.floor(ts).astype(jnp.int32), 0, s - 2)
+        s1, fs = s0 + 1, ts - s0
+    else:
+        s0 = s1 = jnp.zeros(x.shape, jnp.int32)
+        fs = jnp.zeros_like(x)
+    g, n_pairs = 16, k * n_pt
+    flat = near_kp.reshape(-1)
+    n = jnp.sum(flat.astype(jnp.int32))
+    (idx,) = jnp.nonzero(flat, size=n_pairs + g, fill_value=n_pairs)
+    ci = jnp.arange(c, dtype=jnp.float32)[None, :]
+
+    def at(ki, pi, si):  # [G] km, as Forecast.distance_at's `at`
+        z = zones[ki, si]  # [G, C, C]
+        o = origin[ki, si].astype(jnp.float32)  # [G, 2]
+        gx = terrain.x_min + (o[:, 1:2] + ci) * terrain.cell_km  # [G, C]
+        gy = terrain.y_min + (o[:, 0:1] + ci) * terrain.cell_km
+        dx2 = (x[pi][:, None] - gx) ** 2
+        dy2 = (y[pi][:, None] - gy) ** 2
+        d2 = jnp.where(z, dy2[:, :, None] + dx2[:, None, :], jnp.inf)
+        d = jnp.sqrt(jnp.min(d2, axis=(-2, -1)))
+        return jnp.where(active[ki], d, jnp.inf)
+
+    def body(j, out):
+        f = lax.dynamic_slice_in_dim(idx, j * g, g)
+        ok = f < n_pairs
+        f = jnp.where(ok, f, 0)
+        ki, pi = f // n_pt, f % n_pt
+        d0, d1 = at(ki, pi, s0[pi]), at(ki, pi, s1[pi])
+        both = jnp.isfinite(d0) & jnp.isfinite(d1)
+        d = jnp.where(both, d0 + fs[pi] * (d1 - d0), jnp.inf)
+        return out.at[jnp.where(ok, ki, k), pi].set(d, mode="drop")
+
+    return lax.fori_loop(0, (n + g - 1) // g, body, jnp.full((k, n_pt), jnp.inf, jnp.float32))
 
 
 def _pair_zones(row, col, origin, active, kernel, coverage, need, *, crop: int,
                 normalize: bool):
-    """Stages 3–4 for the (threat, slice) pairs ``need [K, S]`` only, in groups of 32
-    pairs (as :func:`_live_zones` keeps 32 crops in cache), written into ``[K, S, C, C]``
-    results (the other pairs empty, ``tau = 0``). Each pair is processed as alone, with
-    its own slice's kernel."""
+    """Stages 3–4 for the (threat, slice) pairs ``need [K, S]`` only, in groups of 8
+    pairs (a check needs a dozen or so pairs: small groups waste little on the last
+    one): ``(zones [K, S, C, C], tau [K, S])``, the other pairs empty with ``tau = 0``.
+    Each pair is processed as alone, with its own slice's kernel."""
     k, s, p = row.shape
-    g = 32
+    g = 8
     n_pairs = k * s
     flat = need.reshape(-1)
     n = jnp.sum(flat.astype(jnp.int32))
@@ -280,7 +334,7 @@ def _pair_zones(row, col, origin, active, kernel, coverage, need, *, crop: int,
     f32 = jnp.float32
 
     def body(j, bufs):
-        occ_b, prob_b, zone_b, tau_b = bufs
+        zone_b, tau_b = bufs
         f = lax.dynamic_slice_in_dim(idx, j * g, g)  # [G] flat pair indices
         ok = f < n_pairs
         f = jnp.where(ok, f, 0)
@@ -292,10 +346,9 @@ def _pair_zones(row, col, origin, active, kernel, coverage, need, *, crop: int,
         zones, tau = no_fly_zones(prob, coverage, batch_size=g)
         kd = jnp.where(ok, ki, k)  # out of range: dropped
         put = lambda buf, a: buf.at[kd, si].set(a[:, 0], mode="drop")  # noqa: E731
-        return put(occ_b, occ), put(prob_b, prob), put(zone_b, zones), put(tau_b, tau)
+        return put(zone_b, zones), put(tau_b, tau)
 
-    z = jnp.zeros((k, s, crop, crop), f32)
-    init = (z, z, jnp.zeros((k, s, crop, crop), bool), jnp.zeros((k, s), f32))
+    init = (jnp.zeros((k, s, crop, crop), bool), jnp.zeros((k, s), f32))
     return lax.fori_loop(0, (n + g - 1) // g, body, init)
 
 
