@@ -59,6 +59,8 @@ def test_plan_writes_record_and_pictures(tmp_path):
     ("out", "is an existing file"),
     ("export-format", "cannot tell the export format"),
     ("export-geo", "--export needs a georeferenced scenario"),
+    ("truth", "--truth 'psychic'"),
+    ("truth-value", "--truth 'pursue=2'"),
 ])
 def test_plan_bad_input_one_line_exit_2(tmp_path, case, match):
     sc = _scenario(tmp_path / "s.json")
@@ -69,7 +71,8 @@ def test_plan_bad_input_one_line_exit_2(tmp_path, case, match):
             "algo": [sc, "--algo", "nope"], "strategy": [sc, "--strategy", "sideways"],
             "out": [sc, "--out", str(tmp_path / "file")],
             "export-format": [sc, "--export", str(tmp_path / "m.gpx")],
-            "export-geo": [sc, "--export", str(tmp_path / "m.plan")]}[case]
+            "export-geo": [sc, "--export", str(tmp_path / "m.plan")],
+            "truth": [sc, "--truth", "psychic"], "truth-value": [sc, "--truth", "pursue=2"]}[case]
     if case != "out":
         args += ["--out", str(tmp_path / "o")]
     r = _run(args, timeout=120)

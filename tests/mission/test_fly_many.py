@@ -210,3 +210,32 @@ def test_bad_options(wk):
         fly_many(KEY, CROSS, wk, strategy="guess", **OPTS)
     with pytest.raises(ValueError, match="devices"):
         fly_many(KEY, CROSS, wk, devices=99, **OPTS)
+
+
+TWO_DEVICES = '''
+import json, jax, numpy as np
+import test_fly_many as t
+from uah_jax.mission import fly_many, world_keys
+assert len(jax.devices()) == 2
+wk = world_keys(7, 4)
+one = fly_many(t.KEY, t.CROSS, wk, planner=t._planner(), chunk_worlds=1, **t.OPTS)
+two = fly_many(t.KEY, t.CROSS, wk, planner=t._planner(), chunk_worlds=1, devices=2, **t.OPTS)
+print("RESULT" + json.dumps(dict(
+    same=bool(np.array_equal(one.length_km, two.length_km)
+              and np.array_equal(one.time_h, two.time_h)
+              and np.array_equal(one.replans, two.replans)),
+    replans=int(one.replans.sum()))))
+'''
+
+
+def test_two_devices_split_the_worlds():
+    """Chunks of one world each over two CPU devices (a thread per device): the same
+    per-world results as on one device."""
+    import os
+
+    from helpers import run_with_cpu_devices
+
+    here = os.path.dirname(__file__)
+    out = run_with_cpu_devices(f"import sys; sys.path[:0] = [{here!r}, "
+                               f"{os.path.dirname(here)!r}]\n" + TWO_DEVICES)
+    assert out["same"] and out["replans"] >= 1

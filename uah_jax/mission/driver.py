@@ -454,7 +454,7 @@ class Flight:
         """The true world over one control step and the UAH along its plan:
         ``(state, info)`` (``info.observed_xy`` not yet set unless arrived)."""
         cfg, wp = self.config, self.world_params
-        terrain = self.scenario.terrain_model()
+        terrain = self.terrain
         remaining = state.path.length - state.s_on
         adv = self.scenario.uah.speed_kmh * cfg.control_h
         prev = true = state.true
@@ -468,7 +468,7 @@ class Flight:
                     s = min(state.s_on + i * v * cfg.dt_h, state.path.length)
                     uah = state.path.at(s)[:2]
                 true = _world.world_step(state.world_key, m, true, wp, terrain,
-                                         jnp.asarray(m, jnp.float32) * wp.dt[0],
+                                         np.float32(m) * self._motion_dt,
                                          truth=cfg.truth, uah_xy=uah)
                 m += 1
         state = state._replace(step=state.step + 1, m=m, true=true)
@@ -494,9 +494,9 @@ class Flight:
         """The observation after this step and, every ``predict_every`` steps of a
         replanning strategy, the refreshed picture: ``(state, observed)``."""
         cfg = self.config
-        terrain = self.scenario.terrain_model()
+        terrain = self.terrain
         obs = _world.observe(state.world_key, state.m, state.true,
-                             jnp.float32(cfg.obs_sigma_km), terrain)
+                             np.float32(cfg.obs_sigma_km), terrain)
         if self._may_replan(state) and state.step % cfg.predict_every == 0:
             # The check reads the picture up to the plan's arrival (or the look-ahead)
             # until the next refresh; a slice of margin each side.
@@ -535,7 +535,9 @@ class Flight:
         cfg = self.config
         with tm("check"):
             q, tq, valid = self.check_points(state)
-            m_new = self.picture.margins(state.view, q, tq)
+            m_new = self.picture.near_margins(state.view)  # a refresh for these points
+            if m_new is None:
+                m_new = self.picture.margins(state.view, q, tq)
             conflict = (m_new <= 0.0) & valid[None, :]
             if cfg.warn == "new" and np.any(conflict):
                 conflict &= m_new < self.picture.margins(state.plan_view, q, tq) - cfg.warn_tol_km
@@ -612,6 +614,19 @@ class Flight:
         return state, info._replace(plan=rec, forecast_ok=ok)
 
     # -- helpers ----------------------------------------------------------------------
+    @functools.cached_property
+    def terrain(self):
+        """The scenario's :class:`~uah_jax.Terrain`, built once per flight (every control
+        step of every world reads it)."""
+        return self.scenario.terrain_model()
+
+    @functools.cached_property
+    def _motion_dt(self) -> np.float32:
+        """The true world's motion step, h (float32, as the world's parameters hold it):
+        step m starts at ``float32(m) * dt``, the product the world's program would
+        form, computed on the host without a device call per step."""
+        return np.asarray(self.world_params.dt)[0]
+
     @property
     def planes(self) -> str:
         """The plans' waypoint planes (:data:`uah_jax.PLANES`), ``"auto"`` resolved from
