@@ -1,7 +1,13 @@
 """The command line: `uah-jax show` and `uah-jax forecast`, their output and user errors.
 
-User errors run through a real process (``python -m uah_jax.cli``): exit status 2, one
-line ``uah-jax: error: ...`` on stderr naming the problem, no traceback, no picture left.
+User errors run through real processes: exit status 2, one line ``uah-jax: error: ...``
+on stderr naming the problem, no traceback, no picture left. The first case runs as
+``python -m uah_jax.cli`` in a process of its own; the others in one more process, one
+after the other, each through :func:`uah_jax.cli.main` (what ``python -m uah_jax.cli``
+runs, its return value the exit status) with its own working folder and its own stdout
+and stderr file descriptors, so every line the process writes, JAX's and C code's
+included, is read, and an uncaught exception prints its traceback there as it would
+(two processes instead of twelve: each one spends seconds importing JAX).
 """
 
 import json
@@ -9,7 +15,8 @@ import os
 import re
 import subprocess
 import sys
-from concurrent.futures import ThreadPoolExecutor
+import textwrap
+from pathlib import Path
 
 import pytest
 
@@ -66,24 +73,75 @@ def _write(path, text):
     return str(path)
 
 
-def _run(argv, cwd):
-    return subprocess.run([sys.executable, "-m", "uah_jax.cli", *argv], cwd=cwd,
-                          capture_output=True, text=True, timeout=300)
+# Runs each case ``[argv, cwd, log]`` of ``sys.argv[1]`` (JSON) as ``python -m uah_jax.cli
+# ARGV`` would, in ``cwd``, with fds 1 and 2 on ``log.out`` and ``log.err``; prints the
+# exit statuses (JSON) at the end.
+_CASES = textwrap.dedent("""
+    import json, os, sys, traceback
+    from uah_jax import cli
+    statuses = []
+    for argv, cwd, log in json.loads(sys.argv[1]):
+        os.chdir(cwd)
+        sys.stdout.flush(); sys.stderr.flush()
+        saved = os.dup(1), os.dup(2)
+        with open(log + ".out", "w") as out, open(log + ".err", "w") as err:
+            os.dup2(out.fileno(), 1); os.dup2(err.fileno(), 2)
+            try:
+                status = cli.main(argv)
+            except SystemExit as e:
+                status = e.code
+            except BaseException:
+                traceback.print_exc(); status = 1
+            sys.stdout.flush(); sys.stderr.flush()
+            os.dup2(saved[0], 1); os.dup2(saved[1], 2)
+        os.close(saved[0]); os.close(saved[1])
+        statuses.append(status)
+    print(json.dumps(statuses))
+""")
+
+
+def _start(code_args, cwd, log):
+    """``python code_args...`` in ``cwd``, stdout and stderr to ``log.out``/``log.err``."""
+    with open(f"{log}.out", "w") as out, open(f"{log}.err", "w") as err:
+        return subprocess.Popen([sys.executable, *code_args], cwd=cwd, stdout=out, stderr=err)
+
+
+def _result(argv, status, log) -> subprocess.CompletedProcess:
+    """What ``subprocess.run(argv, capture_output=True, text=True)`` would have returned."""
+    return subprocess.CompletedProcess(argv, status, Path(f"{log}.out").read_text(),
+                                       Path(f"{log}.err").read_text())
 
 
 @pytest.fixture(scope="module")
 def error_runs(tmp_path_factory):
-    """Runs every error case once, a few processes at a time (each imports JAX)."""
+    """Runs every error case once: the first in ``python -m uah_jax.cli``, the rest in one
+    other process (see the module docstring), both processes at once."""
+    logs = tmp_path_factory.mktemp("logs")
     jobs = {}
-    for name, (argv_of, _) in _ERRORS.items():
+    for i, (name, (argv_of, _)) in enumerate(_ERRORS.items()):
         case = tmp_path_factory.mktemp(name.replace(" ", "_"))
         argv = argv_of(case)
         if "--out" not in argv:
             argv += ["--out", str(case / "out")]
-        jobs[name] = (case, argv)
-    with ThreadPoolExecutor(max_workers=3) as pool:
-        futures = {name: pool.submit(_run, argv, case) for name, (case, argv) in jobs.items()}
-        return {name: (jobs[name][0], f.result()) for name, f in futures.items()}
+        jobs[name] = (case, argv, str(logs / f"case{i}"))
+    (first, (case0, argv0, log0)), *rest = jobs.items()
+    alone = _start(["-m", "uah_jax.cli", *argv0], case0, log0)
+    cases = [[argv, str(case), log] for case, argv, log in (job for _, job in rest)]
+    shared = _start(["-c", _CASES, json.dumps(cases)], logs, logs / "shared")
+    try:
+        runs = {first: (case0, _result(argv0, alone.wait(timeout=300), log0))}
+        done = _result(cases, shared.wait(timeout=300), logs / "shared")
+    finally:
+        for proc in (alone, shared):
+            if proc.poll() is None:
+                proc.kill()
+                proc.wait()
+    assert done.returncode == 0, done.stderr[-2000:]
+    statuses = json.loads(done.stdout.strip().splitlines()[-1])
+    assert len(statuses) == len(rest)
+    for (name, (case, argv, log)), status in zip(rest, statuses):
+        runs[name] = (case, _result(argv, status, log))
+    return runs
 
 
 @pytest.mark.parametrize("name", list(_ERRORS))
@@ -150,7 +208,9 @@ def test_show_map1_prints_the_library_cost_and_writes_png(tmp_path, capsys):
 def test_show_from_json(tmp_path, capsys):
     path = tmp_path / "m2.json"
     uah_jax.scenarios.map2().to_json(path)
-    assert cli.main(["show", str(path), "--out", str(tmp_path), "--n", "4"]) == 0
+    # --n 5, as in the map1 test above: the cost's and the assessment's operations then
+    # have their shapes and are already compiled (the printed scenario does not depend on n)
+    assert cli.main(["show", str(path), "--out", str(tmp_path), "--n", "5"]) == 0
     assert "scenario map2: 6 threats" in capsys.readouterr().out
     assert os.path.exists(tmp_path / "map2_show.png")
 

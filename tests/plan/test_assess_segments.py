@@ -1,5 +1,6 @@
 """assess on a hand-made path that crosses a threat only between two waypoints."""
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
@@ -19,7 +20,9 @@ def test_a_segment_through_a_zone_is_not_clear():
     # x = 10, 20, 30, 40 km are 15, 5, 5, 15 km from it (two inside R_max = 6 km), and the
     # segment itself runs through the threat's position: one segment intrudes, closest
     # approach 0 km.
-    a = uah_jax.assess(p, jnp.asarray([50.0, 100.0]))
+    # Jitted: one program (~1 s to compile) instead of the op-by-op run of every
+    # primitive (~7 s of small compilations); the same function of the same inputs.
+    a = jax.jit(uah_jax.assess)(p, jnp.asarray([50.0, 100.0]))
     assert np.asarray(a.intrusions).tolist() == [1]
     assert float(a.closest[0]) == pytest.approx(0.0 - 6.0, abs=1e-5)
     assert bool(a.feasible) and not bool(a.clear) and not bool(a.success)

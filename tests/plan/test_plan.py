@@ -13,6 +13,15 @@ from uah_jax.scenario import Scenario, TerrainSpec, Threat
 N, M = 8, 2
 SMALL = dict(colony_size=20, max_evals=3000)
 
+# Almost all of this file's time is compilation (a planner runs in ~0.1 s once compiled),
+# so the tests share compiled programs: one 10-seed batch (``batch10``) serves the
+# every-seed and the batch-against-loop tests, and the batched lookups below are jitted
+# (one program each, ~1 s) instead of running op by op (a small compilation per
+# primitive, ~10 s for a vmapped assess). A jitted function computes the same values.
+_decode_many = jax.jit(jax.vmap(decode_theta, in_axes=(0, None)))
+_objective_many = jax.jit(jax.vmap(encoded_objective, in_axes=(0, None)))
+_lift_many = jax.jit(jax.vmap(uah_jax.plan.lift_path, in_axes=(None, 0)))
+
 
 @pytest.fixture(scope="module")
 def corridor():
@@ -26,30 +35,42 @@ def corridor():
 
 
 @pytest.fixture(scope="module")
+def batch10(corridor):
+    """``plan_paths`` of 10 seeds on the corridor: the keys and the result."""
+    keys = jax.random.split(jax.random.key(0), 10)
+    return keys, plan_paths(keys, corridor, **SMALL)
+
+
+@pytest.fixture(scope="module")
 def map1_problem(map1):
     return uah_jax.make_problem(map1, n_waypoints=N, segment_samples=M)
 
 
-def test_clear_on_every_seed(corridor):
-    straight = uah_jax.assess(corridor, uah_jax.plan.straight_e(corridor))
+def test_clear_on_every_seed(corridor, batch10):
+    straight = jax.jit(uah_jax.assess)(corridor, uah_jax.plan.straight_e(corridor))
     assert not bool(straight.clear)
-    r = plan_paths(jax.random.split(jax.random.key(0), 10), corridor, **SMALL)
+    _, r = batch10
     assert r.E.shape == (10, 2 * N) and r.waypoints.shape == (10, N + 2, 3)
     assert bool(jnp.all(r.assessment.success)), r.assessment.closest
     assert bool(jnp.all(r.assessment.closest > 0))
     np.testing.assert_array_equal(np.asarray(r.n_evals), SMALL["max_evals"])
     assert int(jnp.max(r.n_grads)) == 0
-    exact = jax.vmap(uah_jax.path_cost, in_axes=(None, 0))(corridor, r.E)
+    exact = jax.jit(jax.vmap(uah_jax.path_cost, in_axes=(None, 0)))(corridor, r.E)
     np.testing.assert_allclose(np.asarray(r.cost), np.asarray(exact), rtol=1e-6)
 
 
-def test_deterministic_per_key_and_batch_equals_loop(corridor):
+def test_deterministic_per_key_and_batch_equals_loop(corridor, batch10):
     """Bit-exact per key; a batch agrees with the loop to float rounding. XLA fuses the
     batched objective differently (a few of 200 random paths' J differ by ~1 ulp, with or
     without whole_path), and a colony's comparisons can then branch: the plans agree in
-    J to 1e-3 and in position to well under a cell, not bit for bit."""
-    keys = jax.random.split(jax.random.key(3), 3)
-    batch = plan_paths(keys, corridor, **SMALL)
+    J to 1e-3 and in position to well under a cell, not bit for bit.
+
+    The batch is the shared 10-seed one; its first three seeds are planned one by one
+    (one compiled ``plan_path``), and again in chunks of 2 (the last chunk padded).
+    The seeds' plans end within these tolerances of one another (one corridor), so each
+    run is also matched to its own seed by its first iteration's best J, which differs
+    by thousands between seeds and by float rounding between batch and loop."""
+    keys, batch = batch10
     for i in range(3):
         one = plan_path(keys[i], corridor, **SMALL)
         again = plan_path(keys[i], corridor, **SMALL)
@@ -57,9 +78,13 @@ def test_deterministic_per_key_and_batch_equals_loop(corridor):
         np.testing.assert_allclose(float(one.cost), float(batch.cost[i]), rtol=1e-3)
         np.testing.assert_allclose(np.asarray(one.E), np.asarray(batch.E[i]), atol=0.5)
         assert bool(one.assessment.success) == bool(batch.assessment.success[i])
+        np.testing.assert_allclose(float(one.history[0]), float(batch.history[i, 0]),
+                                   rtol=1e-3)
     assert not np.array_equal(np.asarray(batch.E[0]), np.asarray(batch.E[1]))
-    chunked = plan_paths(keys, corridor, chunk_size=2, **SMALL)
-    np.testing.assert_allclose(np.asarray(chunked.cost), np.asarray(batch.cost), rtol=1e-5)
+    chunked = plan_paths(keys[:3], corridor, chunk_size=2, **SMALL)
+    np.testing.assert_allclose(np.asarray(chunked.cost), np.asarray(batch.cost[:3]), rtol=1e-5)
+    np.testing.assert_allclose(np.asarray(chunked.history[:, 0]),
+                               np.asarray(batch.history[:3, 0]), rtol=1e-3)
 
 
 def test_counts_with_every_stage(corridor):
@@ -99,28 +124,28 @@ def test_encodings(map1_problem):
                                np.asarray(uah_jax.plan.straight_e(map1_problem)), rtol=1e-6)
     ter = encode(map1_problem, Encoding(5, "terrain"))
     thetas = jax.random.uniform(jax.random.key(0), (64, 5), minval=ter.lower, maxval=ter.upper)
-    Es = jax.vmap(decode_theta, in_axes=(0, None))(thetas, ter)
-    a = jax.vmap(uah_jax.assess, in_axes=(None, 0))(map1_problem, Es)
+    Es = _decode_many(thetas, ter)
+    a = uah_jax.assess_many(map1_problem, Es)  # jit(vmap(assess)): one program for 3 uses
     # The terrain rule never collides at the cost's points; between them only the end
     # segments are held to the whole path, and lift_path repairs the rest exactly.
     assert float(jnp.sum(a.terms.g3)) == 0.0
     assert bool(jnp.all(a.clearance[:, [0, -1]] >= -1e-2))
-    lifted = jax.vmap(uah_jax.plan.lift_path, in_axes=(None, 0))(map1_problem, Es)
+    lifted = _lift_many(map1_problem, Es)
     assert int(jnp.sum(uah_jax.assess_many(map1_problem, lifted).collisions)) == 0
     assert bool(jnp.all(Es[:, n:] <= map1_problem.upper[None, n:]))
     local = encode(map1_problem, Encoding(0, "terrain", 0.01), base=Es[0])
-    np.testing.assert_allclose(np.asarray(decode_theta(jnp.zeros(n), local)),
+    np.testing.assert_allclose(np.asarray(jax.jit(decode_theta)(jnp.zeros(n), local)),
                                np.asarray(Es[0]), rtol=1e-6)
     # The objective is J plus w2 cv per segment inside a threat's R_max between samples
     # (assess counts those segments) and nothing for the end segments here (they clear).
-    f = jax.vmap(encoded_objective, in_axes=(0, None))(thetas, ter)
+    f = _objective_many(thetas, ter)
     cv = np.asarray(map1_problem.cv)[np.asarray(map1_problem.field.kind)]
     extra = float(map1_problem.weights[1]) * (np.asarray(a.intrusions) * cv[None, :]).sum(axis=1)
     assert extra.max() > 0  # some random paths do clip a zone
     np.testing.assert_allclose(np.asarray(f), np.asarray(a.cost) + extra, rtol=1e-6)
     plain = encode(map1_problem, Encoding(5, "terrain"), whole_path=False)
-    f0 = jax.vmap(encoded_objective, in_axes=(0, None))(thetas, plain)
-    E0 = jax.vmap(decode_theta, in_axes=(0, None))(thetas, plain)
+    f0 = _objective_many(thetas, plain)
+    E0 = _decode_many(thetas, plain)
     np.testing.assert_allclose(np.asarray(f0),
                                np.asarray(uah_jax.assess_many(map1_problem, E0).cost), rtol=1e-6)
 

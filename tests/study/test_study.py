@@ -10,6 +10,7 @@ import sys
 import textwrap
 from pathlib import Path
 
+import jax
 import numpy as np
 import pytest
 from scipy import stats as sps
@@ -17,7 +18,10 @@ from scipy import stats as sps
 from uah_jax import study
 
 ROOT = Path(__file__).resolve().parents[2]
-TINY = dict(seeds=4, evals=300, n_waypoints=3, dim=4)
+# 5 seeds (no device count of the sharded test divides it): that test's unsharded runs
+# of the registry optimisers then have the tiny study's shapes and options and reuse its
+# compiled programs (this file's time is nearly all compilation).
+TINY = dict(seeds=5, evals=300, n_waypoints=3, dim=4)
 PROBLEMS = ["sphere", "map1"]
 ALGOS = ["abc", "cts-abc"]
 STAT_COLUMNS = ("problem", "algorithm", "success_rate", "median", "q25", "q75", "iqr", "mean",
@@ -83,16 +87,18 @@ def test_statistics_equal_an_independent_scipy_computation(tiny):
 
 def test_success_rates_are_the_assessments_of_the_saved_paths(tiny):
     """The success column is ``assess`` of each seed's best path, recomputed here."""
-    import jax
     import jax.numpy as jnp
 
     import uah_jax
 
     problem = study.get_problem("map1", n_waypoints=TINY["n_waypoints"]).problem
+    # A jit of its own (not the study's ``assess_many``): one program instead of an
+    # op-by-op vmap (a small compilation per primitive), the same values.
+    assess_each = jax.jit(jax.vmap(uah_jax.assess, in_axes=(None, 0)))
     for a in ALGOS:
         with np.load(Path(tiny.out) / "cells" / f"map1__{a}.npz") as z:
             best_x, success, final = z["best_x"], z["success"], z["final"]
-        again = jax.vmap(uah_jax.assess, in_axes=(None, 0))(problem, jnp.asarray(best_x))
+        again = assess_each(problem, jnp.asarray(best_x))
         np.testing.assert_array_equal(np.asarray(again.success), success)
         np.testing.assert_allclose(np.asarray(again.cost), final, rtol=1e-5)
 
@@ -165,54 +171,92 @@ def test_killed_run_resumes_to_the_same_tables(tiny, tmp_path):
 
 SHARDED = textwrap.dedent("""
     import json, sys
-    import jax, numpy as np
+    import jax
     from uah_jax import study
-    p = study.get_problem("rastrigin", dim=4)
-    keys = jax.random.split(jax.random.key(0), 5)   # 5 seeds: no device count divides it
     out = {}
-    for algo in ("abc", "cts-abc-anchored"):
-        a = study.run_algorithm(algo, p, keys, 400)
-        b = study.run_algorithm(algo, p, keys, 400, devices="all")
-        out[algo] = [a.final.tolist(), b.final.tolist(), a.curve.tolist(), b.curve.tolist()]
-    # the planner and the evosax peers are split by optim.map_seeds
-    others = [("planner", study.get_problem("map1"), 3, 600)]
-    from uah_jax.study.algorithms import available
-    if available("evosax-de", p) is None:
-        others.append(("evosax-de", p, 5, 400))
-    for algo, prob, n, evals in others:
-        ks = jax.random.split(jax.random.key(1), n)
-        a = study.run_algorithm(algo, prob, ks, evals)
-        b = study.run_algorithm(algo, prob, ks, evals, devices="all")
-        out[algo] = [a.final.tolist(), b.final.tolist(), a.curve.tolist(), b.curve.tolist()]
+    for algo, name, sizes, seed, n, evals in json.loads(sys.argv[1]):
+        keys = jax.random.split(jax.random.key(seed), n)
+        b = study.run_algorithm(algo, study.get_problem(name, **sizes), keys, evals,
+                                devices="all")
+        out[algo] = [b.final.tolist(), b.curve.tolist()]
     print(json.dumps(dict(n=len(jax.devices()), out=out)))
 """)
 
 
+def _sharded_cases():
+    """(algorithm, problem, sizes, seed, seeds, evals) of the sharded test. The registry
+    optimisers go through ``optim.solve_many``'s split (5 seeds: no device count divides
+    it), the planner and the evosax peers through ``optim.map_seeds``. The registry
+    entries are the tiny study's two (ABC and a CTS-ABC reading, one split for all) at its
+    budget, so their unsharded programs are the ones it compiled."""
+    cases = [(a, "rastrigin", dict(dim=TINY["dim"]), 0, TINY["seeds"], TINY["evals"])
+             for a in ALGOS]
+    cases.append(("planner", "map1", {}, 1, 3, 600))
+    from uah_jax.study.algorithms import available
+
+    if available("evosax-de", study.get_problem("rastrigin", dim=TINY["dim"])) is None:
+        cases.append(("evosax-de", "rastrigin", dict(dim=TINY["dim"]), 1, 5, 400))
+    return cases
+
+
 @pytest.mark.parametrize("n_devices", [2, pytest.param(4, marks=pytest.mark.slow)])
-def test_sharded_over_forced_host_devices_agrees(n_devices):
+def test_sharded_over_forced_host_devices_agrees(n_devices, tmp_path):
+    """Each algorithm split over forced host devices (``devices="all"``, in a process
+    started with them) gives the unsharded batch's finals and curves. The unsharded side
+    runs here, on this process's one device, while that process compiles its sharded
+    programs: the two compilations overlap, and the registry optimisers' unsharded runs
+    (rastrigin and the tiny study's sphere are one program, the function's index being
+    data) reuse the programs the tiny study compiled when it ran in this process."""
+    cases = _sharded_cases()
     env = dict(os.environ, XLA_FLAGS=f"--xla_force_host_platform_device_count={n_devices}")
-    res = subprocess.run([sys.executable, "-c", SHARDED], capture_output=True, text=True,
-                         env=env, cwd=ROOT, timeout=600)
-    assert res.returncode == 0, res.stderr[-2000:]
-    data = json.loads(res.stdout.strip().splitlines()[-1])
+    with open(tmp_path / "stdout", "w") as out, open(tmp_path / "stderr", "w") as err:
+        proc = subprocess.Popen([sys.executable, "-c", SHARDED, json.dumps(cases)], stdout=out,
+                                stderr=err, env=env, cwd=ROOT)
+        try:
+            want = {}
+            for algo, name, sizes, seed, n, evals in cases:
+                keys = jax.random.split(jax.random.key(seed), n)
+                want[algo] = study.run_algorithm(algo, study.get_problem(name, **sizes), keys,
+                                                 evals)
+            rc = proc.wait(timeout=600)
+        finally:
+            if proc.poll() is None:
+                proc.kill()
+                proc.wait()
+    assert rc == 0, (tmp_path / "stderr").read_text()[-2000:]
+    data = json.loads((tmp_path / "stdout").read_text().strip().splitlines()[-1])
     assert data["n"] == n_devices
-    for algo, (fa, fb, ca, cb) in data["out"].items():
-        np.testing.assert_allclose(fb, fa, rtol=1e-5, atol=1e-5, err_msg=algo)
-        np.testing.assert_allclose(cb, ca, rtol=1e-5, atol=1e-5, err_msg=algo)
+    assert set(data["out"]) == set(want)
+    for algo, (fb, cb) in data["out"].items():
+        np.testing.assert_allclose(fb, want[algo].final, rtol=1e-5, atol=1e-5, err_msg=algo)
+        np.testing.assert_allclose(cb, want[algo].curve, rtol=1e-5, atol=1e-5, err_msg=algo)
 
 
-def test_cli_bench_user_errors_are_one_line(tmp_path):
-    for args, needle in ((["--algos", "pso"], "unknown algorithm"),
-                         (["--problems", "nope"], "unknown problem 'nope'"),
-                         (["--seeds", "0"], "--seeds must be >= 1"),
-                         (["--problems", str(tmp_path / "x.json")], "not found")):
-        res = subprocess.run([sys.executable, "-m", "uah_jax.cli", "bench", *args, "--out",
-                              str(tmp_path / "o")], capture_output=True, text=True, cwd=ROOT,
-                             timeout=120)
-        assert res.returncode == 2, res.stderr
-        lines = res.stderr.strip().splitlines()
-        assert len(lines) == 1 and lines[0].startswith("uah-jax: error:"), res.stderr
+def test_cli_bench_user_errors_are_one_line(tmp_path, capsys):
+    """The first case through the installed command in a process of its own (nothing
+    else on stderr, no traceback, exit status 2); the others, which need no fresh process,
+    through ``uah_jax.cli.main`` here (what ``python -m uah_jax.cli`` runs: its return
+    value is the exit status, and an uncaught exception would fail the test)."""
+    from uah_jax import cli
+
+    cases = ((["--algos", "pso"], "unknown algorithm"),
+             (["--problems", "nope"], "unknown problem 'nope'"),
+             (["--seeds", "0"], "--seeds must be >= 1"),
+             (["--problems", str(tmp_path / "x.json")], "not found"))
+    for i, (args, needle) in enumerate(cases):
+        argv = ["bench", *args, "--out", str(tmp_path / "o")]
+        if i == 0:
+            res = subprocess.run([sys.executable, "-m", "uah_jax.cli", *argv],
+                                 capture_output=True, text=True, cwd=ROOT, timeout=120)
+            rc, err = res.returncode, res.stderr
+        else:
+            rc = cli.main(argv)
+            err = capsys.readouterr().err
+        assert rc == 2, err
+        lines = err.strip().splitlines()
+        assert len(lines) == 1 and lines[0].startswith("uah-jax: error:"), err
         assert needle in lines[0]
+    assert not (tmp_path / "o").exists()
 
 
 def test_cells_of_a_problem_share_one_compiled_assessment(tiny):

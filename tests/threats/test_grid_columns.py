@@ -32,6 +32,12 @@ def _trilinear_np(table, x_min, y_min, cell, t0, dt, x, y, t):
     return out  # [P, K, 2]
 
 
+#: J of a batch of paths, jitted: each problem's cost compiles as one program (~1 s)
+#: instead of running op by op (a small compilation per primitive, ~4 s per problem);
+#: the same function of the same inputs, so the comparisons below read the same values.
+_batched_cost = jax.jit(jax.vmap(path_cost, in_axes=(None, 0)))
+
+
 @pytest.fixture(scope="module")
 def scene():
     sc = uah_jax.scenarios.map1()
@@ -59,14 +65,16 @@ def test_columns_equal_an_independent_trilinear_reading(scene):
 
 def test_cost_and_gradient_with_and_without_columns_agree(scene):
     sc, field = scene
-    on = uah_jax.make_problem(sc, field=field, n_waypoints=8)
-    off = uah_jax.make_problem(sc, field=field, n_waypoints=8, columns=False)
+    # n = 6 as in the tests around it: building the columns for these points is then
+    # one compiled program (the agreement does not depend on n)
+    on = uah_jax.make_problem(sc, field=field, n_waypoints=6)
+    off = uah_jax.make_problem(sc, field=field, n_waypoints=6, columns=False)
     assert off.columns is None
-    E = jax.random.uniform(jax.random.key(1), (64, 16), minval=on.lower, maxval=on.upper)
-    f = jax.vmap(path_cost, in_axes=(None, 0))
+    E = jax.random.uniform(jax.random.key(1), (64, 12), minval=on.lower, maxval=on.upper)
+    f = _batched_cost
     np.testing.assert_allclose(np.asarray(f(on, E)), np.asarray(f(off, E)), rtol=2e-6)
-    g = jax.vmap(jax.grad(lambda e, p: uah_jax.cost.smooth_path_cost(p, e, 10.0)),
-                 in_axes=(0, None))
+    g = jax.jit(jax.vmap(jax.grad(lambda e, p: uah_jax.cost.smooth_path_cost(p, e, 10.0)),
+                         in_axes=(0, None)))
     ga, gb = np.asarray(g(E, on)), np.asarray(g(E, off))
     np.testing.assert_allclose(ga, gb, rtol=1e-4, atol=1e-6 * np.abs(gb).max())
 
@@ -81,7 +89,7 @@ def test_stacked_fields_and_analytic_fields(scene):
     off = problem.replace(columns=None)
     E = jax.random.uniform(jax.random.key(2), (32, 12), minval=problem.lower,
                            maxval=problem.upper)
-    f = jax.vmap(path_cost, in_axes=(None, 0))
+    f = _batched_cost
     np.testing.assert_allclose(np.asarray(f(problem, E)), np.asarray(f(off, E)), rtol=2e-6)
     assert uah_jax.make_problem(sc, n_waypoints=6).columns is None  # static: no table
 
