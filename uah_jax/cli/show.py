@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import os
 
+import jax
 import numpy as np
 
 from uah_jax.cli._common import (
@@ -31,6 +32,13 @@ from uah_jax.plan import assess
 from uah_jax.plot import plot_scenario
 
 __all__ = ["add_parser", "run"]
+
+
+@jax.jit
+def _evaluate(problem, E):
+    """The straight line's terms, J and assessment in one compiled program (run op by op
+    they cost a small compilation per primitive, several seconds per scenario)."""
+    return cost_terms(problem, E), path_cost(problem, E), assess(problem, E)
 
 
 def add_parser(subparsers):
@@ -57,15 +65,13 @@ def run(args) -> int:
     check_out_dir(args.out)
     problem = make_problem(scenario, n_waypoints=args.n)
     E = straight_line(problem)
-    terms = cost_terms(problem, E)
-    total = path_cost(problem, E)
+    terms, total, a = _evaluate(problem, E)
     print(f"scenario {scenario.name}: {len(scenario.threats)} threats, map "
           f"{scenario.extent[0]:g} x {scenario.extent[1]:g} km, terrain "
           f"{scenario.grid_shape[1]} x {scenario.grid_shape[0]} nodes")
     print(f"straight S->T line, n = {args.n} waypoints, "
           f"segment_samples = {problem.segment_samples}:")
     print(format_terms(problem, terms, total))
-    a = assess(problem, E)
     verdict = "safe and flyable" if bool(a.success) else "NOT safe"
     print(f"assessment: {verdict} (feasible: {bool(a.feasible)}, clear of every R_max: "
           f"{bool(a.clear)}; yaw/pitch/collision violations: {int(a.yaw_violations)}/"
