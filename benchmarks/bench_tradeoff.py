@@ -171,7 +171,8 @@ def picture(cells: dict, title: str, path: str) -> str:
             xe.append(1.96 * se)
             ye.append(1.96 * ee)
             if c >= 0:
-                ax.annotate(f"{c:g}", (m, e), fontsize=7, xytext=(3, 3),
+                ax.annotate(f"{c:g}", (m, e), fontsize=7,
+                            xytext=(3, 4) if strat == "predict" else (3, -11),
                             textcoords="offset points", color=cols[strat])
         ax.errorbar(xs, ys, xerr=xe, yerr=ye, fmt="o-" if len(xs) > 1 else "s",
                     color=cols[strat], label=strat, capsize=2, ms=4, lw=1)

@@ -231,12 +231,13 @@ def _chunk_worlds(fl: Flight, view, n: int) -> int:
 
 
 class _World:
-    """One world's mission in progress: its state, infos, timers and compute."""
+    """One world's mission in progress: its state, the infos of its steps, its status
+    (``None`` while it flies)."""
 
-    __slots__ = ("state", "infos", "status", "extra_s")
+    __slots__ = ("state", "infos", "status")
 
     def __init__(self, state: FlightState, info0: FlightInfo):
-        self.state, self.infos, self.status, self.extra_s = state, [info0], None, 0.0
+        self.state, self.infos, self.status = state, [info0], None
 
 
 def _solve_batch(fl: Flight, keys, problems, replan_batch: int):
