@@ -239,3 +239,21 @@ def test_two_devices_split_the_worlds():
     out = run_with_cpu_devices(f"import sys; sys.path[:0] = [{here!r}, "
                                f"{os.path.dirname(here)!r}]\n" + TWO_DEVICES)
     assert out["same"] and out["replans"] >= 1
+
+
+def test_compare_worlds_flies_each_strategy_in_the_same_worlds(wk, many):
+    """Two strategies through compare_worlds: its replan results are fly_many's, and its
+    paired table compares them (predict is the baseline present)."""
+    from uah_jax.mission import compare_worlds
+
+    cmp = compare_worlds(KEY, CROSS, wk, strategies=("predict", "replan"),
+                         planner=_planner(), **OPTS)
+    np.testing.assert_array_equal(cmp.results["replan"].length_km, many.length_km)
+    assert cmp.n_worlds == N and set(cmp.means()) == {"predict", "replan"}
+    assert cmp.paired.baselines == ("predict",)
+    json.dumps(cmp.to_dict(), allow_nan=False)
+    assert "replan" in cmp.table() and "arrived" in cmp.table()
+    with pytest.raises(ValueError, match="unknown strategy"):
+        compare_worlds(KEY, CROSS, wk, strategies=("guess",))
+    with pytest.raises(ValueError, match="empty"):
+        compare_worlds(KEY, CROSS, wk, strategies=())
