@@ -10,7 +10,7 @@ import jax
 import jax.numpy as jnp
 from jax import lax
 
-from uah_jax.scenario import MotionParams, MotionTable
+from uah_jax.scenario import MotionParams, MotionTable, Scenario, TerrainSpec, Threat
 
 #: A fast gun that keeps its heading (Table 3's factors near 1, 60 km/h mean): drives
 #: straight onto a path, for the mission tests.
@@ -20,6 +20,14 @@ FAST_GUN = MotionTable(gun=MotionParams(0.98, 0.97, 0.99, 0.45, 0.99, 50.0, 60.0
 #: worlds' fast threats, and the replanning the tests check was set up for the paper's.
 SMALL_FORECAST = dict(particles=16, crop_cells=40, distance_rows=40, dt_h=2.0 / 60.0,
                       sigma=2.0)
+#: A fast gun driving north onto the S -> T line of a 60 x 60 km flat map, and a
+#: stationary radar: most worlds replan (the step API's and the many-world driver's tests).
+CROSS_WITH_RADAR = Scenario(
+    name="cross", bounds=(0.0, 60.0, 0.0, 60.0, 0.0, 1000.0), start=(2.0, 30.0, 300.0),
+    target=(58.0, 30.0, 300.0), cell_km=1.0, terrain=TerrainSpec(style="flat"),
+    motion=FAST_GUN,
+    threats=(Threat("gun", 40.0, 16.0, heading_deg=90, speed_kmh=60.0, radius_km=12.0),
+             Threat("radar", 20.0, 50.0, speed_kmh=0.0, radius_km=6.0)))
 
 
 def jittered_line_planner(traces: dict, jitters: int = 48):

@@ -8,6 +8,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from helpers import CROSS_WITH_RADAR
 
 from uah_jax.mission import (
     ManyMissions,
@@ -18,18 +19,9 @@ from uah_jax.mission import (
     recommended_planner,
     world_keys,
 )
-from uah_jax.scenario import MotionParams, MotionTable, Scenario, TerrainSpec, Threat
 
-FAST = MotionTable(gun=MotionParams(0.98, 0.97, 0.99, 0.45, 0.99, 50.0, 60.0))
 FOPTS = dict(particles=16, crop_cells=40, distance_rows=40)
-# A fast gun driving north onto the S -> T line of a 60 x 60 km flat map: most worlds
-# replan, some at the same step (a batch).
-CROSS = Scenario(name="cross", bounds=(0.0, 60.0, 0.0, 60.0, 0.0, 1000.0),
-                 start=(2.0, 30.0, 300.0), target=(58.0, 30.0, 300.0), cell_km=1.0,
-                 terrain=TerrainSpec(style="flat"), motion=FAST,
-                 threats=(Threat("gun", 40.0, 16.0, heading_deg=90, speed_kmh=60.0,
-                                 radius_km=12.0),
-                          Threat("radar", 20.0, 50.0, speed_kmh=0.0, radius_km=6.0)))
+CROSS = CROSS_WITH_RADAR  # most worlds replan, some at the same step
 PLANNER = dict(colony_size=10, max_evals=300)
 OPTS = dict(n_waypoints=5, forecast_options=FOPTS, warn_confirm=1)
 KEY = jax.random.key(3)
