@@ -1,6 +1,7 @@
 """Light mutation testing: plant one plausible bug at a time, run the matching tests.
 
-Each mutation is ``(name, file, old text, new text, test files)``. On a scratch clone of
+Each mutation is ``(name, file, old text, new text, tests)``, the tests files or pytest
+node ids (``file::test``, to leave a file's slow tests out). On a scratch clone of
 the repository's committed HEAD (so work in progress in the working tree is neither
 used nor touched), the script checks every mutation's old text occurs exactly once in
 its file (a refactor that moves the text makes the script fail loudly instead of
@@ -50,6 +51,19 @@ M = Mutation
 _COST = ("tests/cost/test_cost.py",)
 _MOVES = ("tests/optim/test_optim_moves.py",)
 _MOTION = ("tests/threats/test_motion_steps.py", "tests/threats/test_motion.py")
+_WORLDS = ("tests/test_worlds.py",)
+# test_planes' geometry tests (its planner runs are left out: minutes, and not needed)
+_PLANES_QUICK = tuple(f"tests/plan/test_planes.py::{t}" for t in (
+    "test_decode_st_is_a_rotation", "test_st_box_per_plane", "test_path_to_e_round_trip",
+    "test_planes_option_and_refusals", "test_st_cost_equals_x_cost_along_plus_x"))
+_TRACK = ("tests/mission/test_mission.py",)
+_MANY = ("tests/mission/test_fly_many.py",)
+# what the fly_many tests leave unpinned (its worlds are never exposed, none stops short)
+_MANY_PINNED = ("tests/mission/test_fly_many_mutants.py", *_MANY)
+_PAIRED = ("tests/mission/test_paired.py",)
+_NEAR = ("tests/threats/test_near_zones.py",)
+_NEAR_PINNED = ("tests/threats/test_near_zones_mutants.py", *_NEAR)  # points at slice times
+_TRUTH = ("tests/mission/test_world_truth.py",)
 
 MUTATIONS: tuple[Mutation, ...] = (
     # --- cost (eqs. 19-37) ---------------------------------------------------------
@@ -67,9 +81,9 @@ MUTATIONS: tuple[Mutation, ...] = (
       "f1 = jnp.sum(q.seg)", "f1 = jnp.sum(q.seg[:-1])", _COST,
       "eq. 21: sum over k = 1..n segments (drops the last)"),
     M("E-y-z-swapped", "uah_jax/cost/problem.py",
-      "wy = jnp.concatenate([s[1:2], E[:n], g[1:2]])\n"
+      "wx, wy = waypoint_xy(problem, E[:n])\n"
       "    wz = jnp.concatenate([s[2:3], E[n:], g[2:3]])",
-      "wy = jnp.concatenate([s[1:2], E[n:], g[1:2]])\n"
+      "wx, wy = waypoint_xy(problem, E[n:])\n"
       "    wz = jnp.concatenate([s[2:3], E[:n], g[2:3]])", _COST,
       "eq. 1: y and z halves of E swapped"),
     M("d_min-clamp-missing", "uah_jax/cost/terms.py",
@@ -141,21 +155,22 @@ MUTATIONS: tuple[Mutation, ...] = (
       "omega = (t.astype(dtype) + 1) / config.n_iter", _MOVES,
       "eq. 42: omega = (t + 1)/T"),
     M("cts-scout-unclipped", "uah_jax/optim/cts_abc.py",
-      "new = colony.clip(scout_move(x_vir, state.x[other], phi), lower, upper)",
-      "new = scout_move(x_vir, state.x[other], phi)",
+      "return colony.clip(scout_move(x_vir, state.x[other], phi), lower, upper), order",
+      "return scout_move(x_vir, state.x[other], phi), order",
       _MOVES, "eq. 20: scouts' new sources not clipped"),
     M("roulette-side-left", "uah_jax/optim/colony.py",
-      'side="right")', 'side="left")', _MOVES,
+      'side="right", method="compare_all")', 'side="left", method="compare_all")', _MOVES,
       "eq. 44: roulette may pick a zero-fitness source"),
     M("greedy-le", "uah_jax/optim/colony.py",
-      "better = allowed & (fv < state.f)", "better = allowed & (fv <= state.f)", _MOVES,
+      "better = f_win < state.f", "better = f_win <= state.f", _MOVES,
       "greedy selection accepts ties (resets the trial counter)"),
     # --- planner quality --------------------------------------------------------------
     M("assess-clear-waypoints-only", "uah_jax/plan/_assess.py",
-      "clear = ~jnp.any(inside)",
-      "clear = ~jnp.any(inside[:, :problem.n_waypoints])",
-      ("tests/plan/test_assess_segments.py", "tests/plan/test_assess.py"),
-      "assess: 'clear' ignores the points inside segments"),
+      "clear = sampled_clear & ~jnp.any(inside)", "clear = sampled_clear",
+      ("tests/plan/test_assess_segments.py", *(
+          f"tests/plan/test_assess_whole_path.py::test_a_{w}_clipped_between_two_samples"
+          "_is_not_clear" for w in ("threat", "polygon"))),
+      "assess: 'clear' reads only the sampled points, not the whole segments between them"),
     M("encoding-harmonics-from-0", "uah_jax/plan/encodings.py",
       "np.sin(np.pi * np.arange(1, H + 1)[:, None] * s[None, :])",
       "np.sin(np.pi * np.arange(0, H)[:, None] * s[None, :])", ("tests/plan/test_plan.py",),
@@ -166,6 +181,110 @@ MUTATIONS: tuple[Mutation, ...] = (
       "conflict = (m_new <= -1.0) & valid[None, :]",
       ("tests/mission/test_mission.py",),
       "warning check: the rest of the plan warns only 1 km inside R_max"),
+    # --- scale-derived defaults (docs/model.md §11) ------------------------------------
+    M("defaults-grid-cell-floor", "uah_jax/defaults.py",
+      "by_nodes = math.ceil((max(h_nodes, w_nodes) - 1) / FORECAST_NODES)",
+      "by_nodes = math.floor((max(h_nodes, w_nodes) - 1) / FORECAST_NODES)", _WORLDS,
+      "defaults_for: the grid factor rounded down (more than FORECAST_NODES nodes a side)"),
+    M("defaults-max-sigma-uncapped", "uah_jax/defaults.py",
+      "lambda: float(sigma) * (min(math.sqrt((n_slices - 1) * dt), 1.0)",
+      "lambda: float(sigma) * (math.sqrt((n_slices - 1) * dt)", _WORLDS,
+      "defaults_for: the widest slice's sigma grows past 1 h (sigma is the 1 h width)"),
+    M("defaults-crop-one-reach", "uah_jax/defaults.py",
+      "need = (_CLOUD_PER_DISTANCE * fastest * horizon + 4.0 * obs) / gc + 2 * reach",
+      "need = (_CLOUD_PER_DISTANCE * fastest * horizon + 4.0 * obs) / gc + reach", _WORLDS,
+      "defaults_for: the crop grows by one kernel radius, not one each side"),
+    # --- the rotated frame (eq. 1 on planes perpendicular to S→T, docs/model.md §2.2) ---
+    M("planes-auto-45-excluded", "uah_jax/cost/problem.py",
+      'return "x" if dx > 0 and abs(dy) <= dx else "st"',
+      'return "x" if dx > 0 and abs(dy) < dx else "st"', _PLANES_QUICK,
+      "resolve_planes: S→T at exactly 45 degrees from +x gets the st frame"),
+    M("st-normal-mirrored", "uah_jax/cost/problem.py",
+      "return problem.start[0] + a * ux - v * uy, problem.start[1] + a * uy + v * ux",
+      "return problem.start[0] + a * ux + v * uy, problem.start[1] + a * uy - v * ux",
+      _PLANES_QUICK, "eq. 1 rotated: offset along n = (u_y, -u_x) (the mirrored frame)"),
+    M("st-path-to-e-offset-sign", "uah_jax/cost/problem.py",
+      "along, h = rel @ u, rel @ np.array([-u[1], u[0]])",
+      "along, h = rel @ u, rel @ np.array([u[1], -u[0]])", _PLANES_QUICK,
+      "path_to_e (st frame): the offset read along -n (a carried plan flips sides)"),
+    # --- the recorded track (mission driver) ------------------------------------------
+    M("track-samples-floor", "uah_jax/mission/driver.py",
+      "n = max(1, int(math.ceil((s1 - s0) / step_km - 1e-9)))",
+      "n = max(1, int((s1 - s0) / step_km))", _TRACK,
+      "Polyline.samples: points up to 2 track steps apart (count rounded down)"),
+    M("track-samples-no-vertices", "uah_jax/mission/driver.py",
+      "s = np.unique(np.concatenate([s, v]))", "s = np.unique(s)", _TRACK,
+      "Polyline.samples: the waypoints passed are not on the track (corners cut)"),
+    M("track-last-time-step-end", "uah_jax/mission/driver.py",
+      "flown_t[-1] = state.t + (remaining / v if arrive else cfg.control_h)",
+      "flown_t[-1] = state.t + cfg.control_h", _TRACK,
+      "fly_step: the arrival at T timed at the end of the control step"),
+    # --- the many-world driver --------------------------------------------------------
+    M("many-world-key-shared", "uah_jax/mission/many.py",
+      "worlds = [_World(state0._replace(world_key=wk), info0) for wk in wkeys]",
+      "worlds = [_World(state0, info0) for wk in wkeys]", _MANY,
+      "fly_many: every world of a chunk flies world 0's truth (key not replaced)"),
+    M("many-replan-key-index", "uah_jax/mission/many.py",
+      "keys.append(fl.plan_key(key, state.n_plans))",
+      "keys.append(fl.plan_key(key, state.n_plans - 1))", _MANY,
+      "fly_many: a replan solved with the previous plan's key (fly uses plan index n_plans)"),
+    M("many-exposure-min-in-hours", "uah_jax/mission/many.py",
+      "exposure_min=np.asarray(self.time_h, np.float64) * 60.0,",
+      "exposure_min=np.asarray(self.time_h, np.float64),", _MANY_PINNED,
+      "ManyMissions.per_world: exposure_min in hours (x 60 dropped)"),
+    M("many-step-limit-complete", "uah_jax/mission/many.py",
+      'w.status = "interrupted" if stop.is_set() else "step-limit"',
+      'w.status = "interrupted" if stop.is_set() else "complete"', _MANY_PINNED,
+      "fly_many: a world that ran out of control steps reported complete"),
+    M("many-chunks-reversed", "uah_jax/mission/many.py",
+      "                worlds.extend(results[ci])",
+      "                worlds[:0] = results[ci]", _MANY,
+      "fly_many: the chunks collected in reverse (world i's results under another key)"),
+    M("paired-holm-skipped", "uah_jax/mission/paired.py",
+      "adjusted = dict(zip(pair_list, holm([done[k][0].pvalue for k in pair_list])))",
+      "adjusted = dict(zip(pair_list, [done[k][0].pvalue for k in pair_list]))", _PAIRED,
+      "paired_comparison: p_holm is the raw p (no Holm correction)"),
+    M("paired-ties-are-wins", "uah_jax/mission/paired.py",
+      "wins=int(np.sum(d < -tol[m]))", "wins=int(np.sum(d <= tol[m]))", _PAIRED,
+      "paired_comparison: ties counted as wins"),
+    M("paired-z-orientation", "uah_jax/mission/paired.py",
+      "z=r.z if x == s else -r.z", "z=r.z", _PAIRED,
+      "paired_comparison: z of the pair's first orientation shown for both"),
+    M("paired-se-ddof0", "uah_jax/mission/paired.py",
+      "return float(np.std(a, ddof=1) / math.sqrt(a.size)) if a.size > 1 else 0.0",
+      "return float(np.std(a, ddof=0) / math.sqrt(a.size)) if a.size > 1 else 0.0", _PAIRED,
+      "paired_comparison: standard error from the population std (ddof=0)"),
+    # --- the check's near pairs (forecast stages) -------------------------------------
+    M("near-box-without-reach", "uah_jax/threats/forecast/stages.py",
+      "r_lo = jnp.maximum(jnp.min(lr, axis=-1) - reach, o_lo[..., 0])\n"
+      "        r_hi = jnp.minimum(jnp.max(lr, axis=-1) + reach, o_hi[..., 0])\n"
+      "        c_lo = jnp.maximum(jnp.min(lc, axis=-1) - reach, o_lo[..., 1])\n"
+      "        c_hi = jnp.minimum(jnp.max(lc, axis=-1) + reach, o_hi[..., 1])",
+      "r_lo = jnp.maximum(jnp.min(lr, axis=-1), o_lo[..., 0])\n"
+      "        r_hi = jnp.minimum(jnp.max(lr, axis=-1), o_hi[..., 0])\n"
+      "        c_lo = jnp.maximum(jnp.min(lc, axis=-1), o_lo[..., 1])\n"
+      "        c_hi = jnp.minimum(jnp.max(lc, axis=-1), o_hi[..., 1])", _NEAR,
+      "near_pairs: the particles' box not grown by the kernel's reach"),
+    M("near-no-slack-cell", "uah_jax/threats/forecast/stages.py",
+      "close = (lb <= jnp.asarray(radius, f32)[:, None, None] + cell) & window[None]",
+      "close = (lb <= jnp.asarray(radius, f32)[:, None, None]) & window[None]", _NEAR,
+      "near_pairs: no one-cell slack on R_max (equivalent but for float32 round-off: the "
+      "box distance is a lower bound of the zone's, so only a rounding tie can differ)"),
+    M("near-window-one-slice", "uah_jax/threats/forecast/stages.py",
+      "ts[None, :]) < 2.0) & valid[None, :]", "ts[None, :]) < 1.0) & valid[None, :]", _NEAR_PINNED,
+      "near_pairs: slices within 1 (not 2) of a point's time"),
+    M("near-distance-interp-flipped", "uah_jax/threats/forecast/stages.py",
+      "d = jnp.where(both, d0 + fs[pi] * (d1 - d0), jnp.inf)",
+      "d = jnp.where(both, d1 + fs[pi] * (d0 - d1), jnp.inf)", _NEAR,
+      "_near_distance: the time interpolation weights swapped between the two slices"),
+    # --- the true world (Truth) -------------------------------------------------------
+    M("truth-pursuit-stream-1", "uah_jax/mission/world.py",
+      "jax.random.uniform(jax.random.fold_in(sub, 2), (k,), jnp.float32) < truth.pursue",
+      "jax.random.uniform(jax.random.fold_in(sub, 1), (k,), jnp.float32) < truth.pursue",
+      _TRUTH, "Truth: pursuit drawn from the observation noise's stream (1, not 2)"),
+    M("truth-turn-factor-unclipped", "uah_jax/threats/motion.py",
+      "q_new = jnp.clip(q * turn_factor, 0.0, 1.0)", "q_new = q * turn_factor", _TRUTH,
+      "Truth: turn probability (1 - p) x turn_factor not clipped to [0, 1]"),
 )
 
 
@@ -179,7 +298,7 @@ def _check_unique(root: Path, muts) -> None:
         if m.old == m.new:
             bad.append(f"{m.name}: old and new text are equal")
         for t in m.tests:
-            if not (root / t).is_file():
+            if not (root / t.split("::")[0]).is_file():
                 bad.append(f"{m.name}: test file {t} does not exist")
     if bad:
         raise SystemExit("mutate: mutation list out of date:\n  " + "\n  ".join(bad))
